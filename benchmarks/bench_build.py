@@ -20,7 +20,7 @@ from common import in_child, machine, table, write_scene  # noqa: E402
 
 
 def child(cfg, out):
-    from rasterfield.build import build
+    from rasterfield.pipeline import build
     from rasterfield.config import load_config
 
     report = build(load_config(cfg), out)

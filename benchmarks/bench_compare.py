@@ -27,8 +27,9 @@ RES = 10.0
 
 
 def main():
-    from rasterfield.build import prepare, size_grid
-    from rasterfield.compare import format_table, run_compare, sample_points
+    from rasterfield.comparison import format_table, run_compare, sample_points
+    from rasterfield.inputs import prepare
+    from rasterfield.pipeline import size_grid
     from rasterfield.config import load_config
     from rasterfield.exact import ExactField
 
@@ -60,7 +61,7 @@ def main():
     timing = {}
     for reduce in (True, False):
         t0 = time.perf_counter()
-        ExactField(inputs, reduce=reduce).evaluate(pts)
+        ExactField.from_inputs(inputs, reduce=reduce).evaluate(pts)
         timing[reduce] = time.perf_counter() - t0
     print(f"\nexact evaluator on {len(pts):,} random points: {timing[True]:.2f} s with the "
           f"search reduction, {timing[False]:.2f} s without ({timing[False] / timing[True]:.1f}x)")

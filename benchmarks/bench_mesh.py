@@ -83,7 +83,7 @@ within = [705500.0, 4326000.0, 767100.0, 4363000.0]
 
 def child(kind, cfg, out):
     if kind == "build":
-        from rasterfield.build import build
+        from rasterfield.pipeline import build
         from rasterfield.config import load_config
 
         r = build(load_config(cfg), out)
@@ -92,7 +92,7 @@ def child(kind, cfg, out):
     elif kind == "threshold":
         print(json.dumps(_threshold(cfg, out)))
     else:
-        from rasterfield.mesh import run_mesh
+        from rasterfield.meshing import run_mesh
 
         r = run_mesh(cfg, out, background=kind)
         print(json.dumps({"stages": r["timings_s"], "total_s": r["total_s"],
@@ -102,22 +102,24 @@ def child(kind, cfg, out):
 
 
 def _threshold(cfg, out):
-    from rasterfield import build
     from rasterfield.config import load_config
     from rasterfield.geometry import sea_geometry
+    from rasterfield.gmsh_driver import mesh_sea
+    from rasterfield.inputs import prepare
     from rasterfield.io.geotiff import read_geotiff
-    from rasterfield.mesh import mesh_sea, size_conformity
+    from rasterfield.mesh_report import size_conformity
+    from rasterfield.timing import Timings, peak_memory
 
     t0 = time.perf_counter()
     config = load_config(cfg)
     size, grid = read_geotiff(Path(out) / "size.tif")
-    timings = build.Timings()
+    timings = Timings()
     with timings.stage("geometry"):
-        geometry = sea_geometry(build.prepare(config).coastlines, size, grid)
+        geometry = sea_geometry(prepare(config).coastlines, size, grid)
     mesh = mesh_sea(geometry, size, grid, Path(out) / "threshold.msh", background="threshold",
                     timings=timings, proximity=config.fields[0])
     return {"stages": timings.stages, "total_s": time.perf_counter() - t0,
-            "triangles": len(mesh.triangles), "peak": build.peak_memory(),
+            "triangles": len(mesh.triangles), "peak": peak_memory(),
             "conformity": size_conformity(mesh.xy, mesh.edges(), size, grid)["median"],
             "quality": float(mesh.quality.mean())}
 

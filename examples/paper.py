@@ -145,7 +145,7 @@ DOMAINS = {
 
 def stereographic_grid(domain: Domain, resolution: float):
     """The Grid ``rasterfield build`` makes of the domain's ``[grid]`` table."""
-    from rasterfield.build import grid_of
+    from rasterfield.inputs import grid_of
     from rasterfield.config import GridConfig
 
     return grid_of(GridConfig(crs="stereographic", bounds=None, resolution=resolution,
@@ -264,7 +264,7 @@ def run(domain: Domain, n: int, out: Path, quick: bool, mesh: bool = True,
     """Build (and mesh) one domain at one N; returns the build and mesh reports.
 
     With ``reuse`` the reports already in the output folder are read instead (nothing runs)."""
-    from rasterfield.build import build
+    from rasterfield.pipeline import build
     from rasterfield.config import load_config
 
     folder = out / domain.key / f"n{n}"
@@ -278,7 +278,7 @@ def run(domain: Domain, n: int, out: Path, quick: bool, mesh: bool = True,
         if not path.is_file() or path.read_text() != text:
             path.write_text(text)
         if mesh:
-            from rasterfield.mesh import run_mesh
+            from rasterfield.meshing import run_mesh
 
             window = projected_box(domain.regions[0].window,
                                    stereographic_grid(domain, resolution).crs)

@@ -7,7 +7,7 @@ import pytest
 import rasterio
 import shapely
 
-from rasterfield.build import build, size_grid
+from rasterfield.pipeline import build, size_grid
 from rasterfield.cli import main
 from rasterfield.config import load_config
 from rasterfield.io.geotiff import read_geotiff

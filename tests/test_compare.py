@@ -8,8 +8,9 @@ import pytest
 import shapely
 from hypothesis import given, settings, strategies as st
 
-from rasterfield.build import size_grid
-from rasterfield.compare import bilinear, format_table, run_compare, sample_points
+from rasterfield.comparison import format_table, run_compare, sample_points
+from rasterfield.grid import bilinear
+from rasterfield.pipeline import size_grid
 from rasterfield.config import load_config
 from rasterfield.exact import ExactField
 from rasterfield.grid import Grid, stereographic_crs
@@ -40,13 +41,14 @@ def random_scene(folder, seed):
                                                   + rng.normal(0, 5, x.size)]))
               for y0 in (rng.uniform(120, 200), rng.uniform(380, 460))]
     islands = []
-    for _ in range(200):
+    for _ in range(5000):
         g = star(rng, rng.uniform((0, 0), (1000, 800)), rng.uniform(25, 90))
         if g.is_valid and g.geom_type == "Polygon" and all(
                 g.distance(o) > 3 * RES for o in coasts + islands):
             islands.append(g)
         if len(islands) == 5:
             break
+    assert len(islands) >= 3, f"seed {seed}: the scene needs a group of two islands and a rock"
     names = ["south", "north"] + [f"i{k}" for k in range(len(islands))]
     write_coast(folder / "coast.gpkg", coasts + islands, names)
     ramp = {"f_min": 0.0, "size_min": 2.0, "size_max": 60.0}
@@ -78,11 +80,9 @@ def test_raster_stays_within_half_a_cell_diagonal_per_distance_of_exact(tmp_path
     (bilinear lookup): twice that. Points within 1.5 px (3 px) of a cut-off switch, where the two
     sides may decide differently, are left out; everything else is checked."""
     cfg = random_scene(tmp_path_factory.mktemp("scene"), seed)
-    if len(cfg.sets["islands"].ids) < 2:
-        return
     raster = size_grid(cfg, keep_fields=True)
     grid = raster.grid
-    exact = ExactField(raster.inputs)
+    exact = ExactField.from_inputs(raster.inputs)
     for mode, (pts, lattice) in {"lattice": sample_points(grid, grid_step=1),
                                  "random": sample_points(grid, points=8000, seed=seed)}.items():
         factor, margin = (1, 1.5) if mode == "lattice" else (2, 3.0)
@@ -90,7 +90,7 @@ def test_raster_stays_within_half_a_cell_diagonal_per_distance_of_exact(tmp_path
         for r in raster.fields:
             fc = r.config
             got = np.minimum(r.criterion, np.float32(fc.f_max))
-            got = got.ravel() if lattice else bilinear(got, grid, pts)
+            got = got.ravel() if lattice else bilinear(got, grid, pts[:, 0], pts[:, 1])
             parts = exact.parts(fc.name, pts)
             err = np.abs(got - parts["criterion"]) / RES
             if fc.criterion == "proximity":
@@ -177,7 +177,7 @@ def test_bilinear_lookup_reproduces_a_linear_field():
     xs, ys = np.meshgrid(g.x, g.y)
     values = (3.0 * xs - 2.0 * ys + 7.0).astype(np.float32)
     pts, _ = sample_points(g, points=2000, seed=0)
-    np.testing.assert_allclose(bilinear(values, g, pts), 3.0 * pts[:, 0] - 2.0 * pts[:, 1] + 7.0,
+    np.testing.assert_allclose(bilinear(values, g, pts[:, 0], pts[:, 1]), 3.0 * pts[:, 0] - 2.0 * pts[:, 1] + 7.0,
                                rtol=1e-5, atol=1e-3)
 
 

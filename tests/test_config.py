@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import shapely
 
-from rasterfield.build import prepare, size_grid
+from rasterfield.inputs import prepare
+from rasterfield.pipeline import size_grid
 from rasterfield.coastlines import CoastlineError
 from rasterfield.config import ConfigError, load_config
 from rasterfield.grid import GridError

@@ -7,7 +7,7 @@ import shapely
 from rasterio import features
 from scipy import spatial
 
-from rasterfield.build import size_grid
+from rasterfield.pipeline import size_grid
 from rasterfield.config import ConfigError, load_config
 from rasterfield.sizefield import ramp
 

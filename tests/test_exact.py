@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import shapely
 
-from rasterfield.build import prepare
+from rasterfield.inputs import prepare
 from rasterfield.config import ConfigError, load_config
 from rasterfield.exact import ExactField
 from rasterfield.grid import EARTH_RADIUS, stereographic_crs
@@ -140,7 +140,7 @@ def archipelago(tmp_path, k=40, seed=4):
 def test_search_reduction_gives_the_same_fields_as_the_full_search(tmp_path):
     cfg, bounds = archipelago(tmp_path)
     inputs = prepare(cfg)
-    reduced, full = ExactField(inputs), ExactField(inputs, reduce=False)
+    reduced, full = ExactField.from_inputs(inputs), ExactField.from_inputs(inputs, reduce=False)
     info = reduced.info("group")
     assert info["colours"] >= 2 and info["pairs_within_reach"] < info["pairs"] / 4
     p = random_points(bounds, 20000, seed=5)
@@ -196,7 +196,7 @@ def test_empty_set_is_an_error(tmp_path):
     inputs = prepare(cfg)
     inputs.sets["islands"] = np.empty(0, np.int64)
     with pytest.raises(ConfigError, match="set 'islands' has no coastline"):
-        ExactField(inputs)
+        ExactField.from_inputs(inputs)
 
 
 def test_port_and_starboard_sharing_a_coastline_is_an_error(tmp_path):
@@ -204,7 +204,7 @@ def test_port_and_starboard_sharing_a_coastline_is_an_error(tmp_path):
     inputs = prepare(cfg)
     inputs.sets["starboard"] = np.union1d(inputs.sets["starboard"], inputs.sets["port"])
     with pytest.raises(ConfigError, match=r"\['south'\].*disjoint"):
-        ExactField(inputs)
+        ExactField.from_inputs(inputs)
 
 
 def test_bathymetry_fields_are_left_out_with_a_clear_answer(tmp_path):

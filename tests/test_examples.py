@@ -101,7 +101,7 @@ def test_strait_width_matches_the_gap_between_its_coastlines(paper, quick):
     the sphere) within the raster's 1.42 cells, for every N."""
     import shapely
 
-    from rasterfield.build import prepare
+    from rasterfield.inputs import prepare
     from rasterfield.config import load_config
     from rasterfield.grid import EARTH_RADIUS
     from rasterfield.io.geotiff import read_geotiff

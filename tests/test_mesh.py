@@ -19,16 +19,9 @@ from rasterfield.coastlines import _as_coastlines
 from rasterfield.geometry import GeometryError, Piece, SeaGeometry, sea_geometry
 from rasterfield.grid import Grid
 from rasterfield.io.structured import write_structured
-from rasterfield.mesh import (
-    MeshError,
-    _coast_nodes,
-    _graph,
-    _layers,
-    check_boundary,
-    format_report,
-    mesh_sea,
-    run_mesh,
-)
+from rasterfield.gmsh_driver import mesh_sea
+from rasterfield.mesh_report import MeshError, _coast_nodes, _graph, _layers, check_boundary, format_report
+from rasterfield.meshing import run_mesh
 
 CRS = "EPSG:32634"
 

@@ -5,7 +5,8 @@ import pytest
 import shapely
 from pyproj import Geod, Transformer
 
-from rasterfield.build import prepare, size_grid
+from rasterfield.inputs import prepare
+from rasterfield.pipeline import size_grid
 from rasterfield.config import load_config
 from rasterfield.grid import EARTH_RADIUS, scale_factor, stereographic_crs
 

@@ -4,29 +4,73 @@ The archipelago size field of Terwisscha van Scheltinga, Myers & Pietrzak, "Mesh
 archipelagos", Ocean Dynamics 62:1217-1228 (2012), computed on a structured grid.
 
 >>> import rasterfield as rf                                   # doctest: +SKIP
->>> config = rf.load_config("demo.toml")                       # doctest: +SKIP
->>> result = rf.size_grid(config)                              # size grid in memory
->>> rf.build.build(config, "out/")                             # every output file
->>> rf.run_mesh("demo.toml", "out/")                           # gmsh mesh of the sea
->>> rf.run_compare("demo.toml", "out/", points=100_000)       # raster against exact
+>>> report = rf.build("demo.toml", "out/")                     # every output file
+>>> report = rf.mesh("demo.toml", "out/")                      # gmsh mesh of the sea
+>>> report = rf.compare("demo.toml", "out/", points=100_000)   # raster against exact
+>>> result = rf.size_grid("demo.toml")                         # the size grid in memory
+
+``config`` may be a path to a TOML file, a dict with the TOML's structure or a parsed
+:class:`Config`. The lower-level functions stay importable from their modules
+(:mod:`rasterfield.distance`, :mod:`rasterfield.criteria`, ...). Importing the package loads
+neither gmsh, matplotlib nor numba: each is imported where it is used.
 """
 
-# the modules rasterfield.build and rasterfield.distance keep their names: their functions
-# build() and distance() are not re-exported, so the names stay the modules
-from rasterfield.build import prepare, size_grid
-from rasterfield.coastlines import CoastlineError, read_coastlines, read_gshhs_coastlines
-from rasterfield.compare import run_compare
-from rasterfield.config import Config, ConfigError, load_config
-from rasterfield.distance import nearest_distinct, nearest_point
-from rasterfield.exact import ExactField
-from rasterfield.grid import Grid, GridError
-from rasterfield.mesh import MeshError, run_mesh
-from rasterfield.sizefield import gradation, ramp
+from importlib import import_module
 
-__all__ = [
-    "Config", "ConfigError", "CoastlineError", "ExactField", "Grid", "GridError", "MeshError",
-    "gradation", "load_config", "nearest_distinct", "nearest_point",
-    "prepare", "ramp", "read_coastlines", "read_gshhs_coastlines", "run_compare", "run_mesh",
-    "size_grid",
-]
 __version__ = "0.1.0"
+
+_LAZY = {
+    "Config": "rasterfield.config", "ConfigError": "rasterfield.config",
+    "load_config": "rasterfield.config", "CoastlineError": "rasterfield.coastlines",
+    "read_coastlines": "rasterfield.coastlines", "read_gshhs_coastlines": "rasterfield.coastlines",
+    "ExactField": "rasterfield.exact", "Grid": "rasterfield.grid", "GridError": "rasterfield.grid",
+    "MeshError": "rasterfield.mesh_report", "prepare": "rasterfield.inputs",
+    "gradation": "rasterfield.sizefield", "ramp": "rasterfield.sizefield",
+    "register": "rasterfield.criteria", "Criterion": "rasterfield.criteria",
+    "Key": "rasterfield.criteria",
+}
+
+__all__ = sorted([*_LAZY, "build", "compare", "mesh", "size_grid"])
+
+
+def build(config, out, **kwargs) -> dict:
+    """Compute the size field of ``config`` and write every output into ``out``; returns the
+    report written to ``build.json`` (see :func:`rasterfield.pipeline.build`)."""
+    from rasterfield.config import as_config
+    from rasterfield.pipeline import build as _build
+
+    return _build(as_config(config), out, **kwargs)
+
+
+def mesh(config, out, **kwargs) -> dict:
+    """Mesh the sea of ``config`` with gmsh, reusing the build in ``out`` when it matches;
+    returns the report written to ``mesh.json`` (see :func:`rasterfield.meshing.run_mesh`)."""
+    from rasterfield.meshing import run_mesh
+
+    return run_mesh(config, out, **kwargs)
+
+
+def compare(config, out, **kwargs) -> dict:
+    """Raster against exact fields of ``config``; returns the report written to
+    ``compare.json`` (see :func:`rasterfield.comparison.run_compare`)."""
+    from rasterfield.comparison import run_compare
+
+    return run_compare(config, out, **kwargs)
+
+
+def size_grid(config, **kwargs):
+    """The size grid of ``config`` in memory (see :func:`rasterfield.pipeline.size_grid`)."""
+    from rasterfield.config import as_config
+    from rasterfield.pipeline import size_grid as _size_grid
+
+    return _size_grid(as_config(config), **kwargs)
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'rasterfield' has no attribute {name!r}")
+
+
+def __dir__():
+    return __all__

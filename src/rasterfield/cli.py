@@ -8,10 +8,10 @@ import sys
 from importlib import resources
 from pathlib import Path
 
-from rasterfield.build import build, format_timings
 from rasterfield.coastlines import CoastlineError
 from rasterfield.config import ConfigError, load_config
 from rasterfield.grid import GridError
+from rasterfield.timing import format_timings
 
 
 def main(argv=None) -> int:
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
         if args.command == "mesh":
             return _mesh(args.config, args.out, args.background, args.algorithm, args.window)
         if args.command == "compare":
-            from rasterfield.compare import format_table, run_compare
+            from rasterfield.comparison import format_table, run_compare
 
             print(format_table(run_compare(args.config, args.out, points=args.points,
                                            grid_step=args.grid_step)))
@@ -69,13 +69,16 @@ def main(argv=None) -> int:
 
 
 def _build(config_path, out, pos_tolerance) -> int:
+    from rasterfield.pipeline import build
+
     report = build(load_config(config_path), out, pos_tolerance=pos_tolerance)
     print(summary(report))
     return 0
 
 
 def _mesh(config_path, out, background, algorithm, window) -> int:
-    from rasterfield.mesh import format_report, run_mesh
+    from rasterfield.mesh_report import format_report
+    from rasterfield.meshing import run_mesh
 
     print(format_report(run_mesh(config_path, out, background=background, algorithm=algorithm,
                                  window=window)))

@@ -2,9 +2,12 @@
 
 The raster engine measures distances between cell centres and rasterised coastlines; this module
 measures them from arbitrary points to the coastline polylines (point-to-segment), as the paper
-does inside Gmsh with a nearest-neighbour search (Sec. 3.5). Both take the same config and the same
-:func:`rasterfield.build.prepare` inputs, so they can be compared point by point
-(:mod:`rasterfield.compare`).
+does inside Gmsh with a nearest-neighbour search (Sec. 3.5). It takes coastlines, sets and field
+definitions (:func:`rasterfield.inputs.prepare` reads them from a config, as for the raster) and
+shares no distance, nearest-point or nearest-coastline code with the raster pipeline: that is what
+makes it a reference. Each criterion module (:mod:`rasterfield.criteria`) holds its exact side
+beside its raster side and builds on :class:`ExactField`'s nearest-point indexes; they can be
+compared point by point (:mod:`rasterfield.comparison`).
 
 Error bound of the reference
 ----------------------------
@@ -41,7 +44,7 @@ samples within ``r``.
 
 Points outside the grid
 -----------------------
-Coastlines farther than the halo from the grid are not kept by ``prepare``, so values outside the
+Coastlines farther than the halo from the grid are not kept by ``inputs.prepare``, so values outside the
 grid bounds would be wrong without warning. Query points outside ``grid.bounds`` get NaN, and a
 warning gives their count; :meth:`ExactField.inside` tells which they are.
 
@@ -52,29 +55,27 @@ dividing by the scale factor ``k = 1 + (x^2 + y^2) / (4 R^2)`` at the query poin
 compares those true lengths with w_max. The final size is in grid CRS units (true
 size times ``k``), like the raster's size grid that gmsh reads.
 
-Bathymetry criteria (hessian, wavelength) see no coastline: the raster is their reference and they
-are left out here (:attr:`ExactField.excluded`).
+Criteria without an exact counterpart (the bathymetry criteria hessian and wavelength, which see no
+coastline) have the raster as their reference and are left out here (:attr:`ExactField.excluded`).
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from pathlib import Path
 
 import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
-from rasterfield.build import Inputs, prepare
-from rasterfield.config import Config, ConfigError, FieldConfig, load_config
-from rasterfield.distance import greedy_colouring
-from rasterfield.grid import scale_factor, sphere_radius
-from rasterfield.sizefield import default_floor, ramp
+from rasterfield import criteria
+from rasterfield.config import ConfigError, FieldConfig, as_config
+from rasterfield.grid import scale_at, scale_factor, sphere_radius
+from rasterfield.inputs import prepare
+from rasterfield.sizefield import floor_of, ramp
 
 log = logging.getLogger(__name__)
 
-COASTLINE_CRITERIA = ("proximity", "strait", "group")
 REACH_SLACK = 4.0  # cells past the cut-off that every bounded search still measures exactly
 _K0 = 8  # first number of neighbours: certifies nearly every point (measured at 2000^2)
 _BUDGET = 1 << 20  # candidate (point, sample) pairs per round: ~100 MB of temporaries
@@ -175,12 +176,22 @@ class _Index:
 
 
 class ExactField:
-    """Exact evaluation of every coastline field of a config at arbitrary points.
+    """Exact evaluation of every coastline field at arbitrary points.
 
     Parameters
     ----------
-    inputs : rasterfield.build.Inputs
-        From :func:`rasterfield.build.prepare`: the same coastlines, sets and grid as the raster.
+    coastlines : rasterfield.coastlines.Coastlines
+        In the grid CRS.
+    sets : dict of str -> int array
+        Positions into ``coastlines`` of each set.
+    fields : sequence of FieldConfig
+        Fields whose criterion has no exact counterpart (bathymetry) are left out
+        (:attr:`excluded`).
+    grid : Grid
+        Where points may lie (coastlines beyond its halo are not expected to be given), its
+        resolution (default spacing, search slack) and CRS (stereographic scale factor).
+    floor : float
+        The size floor of the final size (CRS units).
     spacing : float, optional
         Resampling spacing ``s`` of the coastline segments (CRS units); default half a cell.
         It does not change the results (see the module docstring), only the speed.
@@ -191,8 +202,7 @@ class ExactField:
     Raises
     ------
     ConfigError
-        A field's set has no coastline in reach of the grid, a group set has fewer than two, or
-        port and starboard share a coastline.
+        No coastline field, or a field's set has no coastline.
 
     Examples
     --------
@@ -200,33 +210,47 @@ class ExactField:
     >>> field.final_size(np.array([[512300.0, 4251800.0]]))           # doctest: +SKIP
     """
 
-    def __init__(self, inputs: Inputs, spacing: float | None = None, reduce: bool = True):
-        self.inputs = inputs
-        self.grid = inputs.grid
-        config = inputs.config
-        self.spacing = float(spacing) if spacing else self.grid.resolution / 2
+    def __init__(self, coastlines, sets, fields, grid, floor, spacing: float | None = None,
+                 reduce: bool = True):
+        self.coastlines = coastlines
+        self.sets = sets
+        self.grid = grid
+        self.spacing = float(spacing) if spacing else grid.resolution / 2
         self.reduce = reduce
-        self.fields = tuple(f for f in config.fields if f.criterion in COASTLINE_CRITERIA)
-        self.excluded = tuple(f.name for f in config.fields if f not in self.fields)
-        if not self.fields:
-            raise ConfigError(f"{config.path}: no coastline field (proximity, strait, group) to "
-                              "evaluate exactly; bathymetry fields have the raster as reference")
-        self.floor = config.size.floor or default_floor(self.grid.resolution)
-        self._radius = sphere_radius(self.grid.crs)
-        k = scale_factor(self.grid)
+        self.floor = floor
+        self._radius = sphere_radius(grid.crs)
+        k = scale_factor(grid)
         # a true criterion below f_max can come from a projected distance up to k_max times its
-        # cut-off, so that is how far the searches must reach
+        # reach, so that is how far the searches must go
         self._k_max = 1.0 if k is None else float(max(k[0, 0], k[0, -1], k[-1, 0], k[-1, -1]))
-        self._segments = _segments(inputs.coastlines.lines)
+        self.everything = np.arange(len(coastlines))
+        self._segments = _segments(coastlines.lines)
         self._indexes = {}
-        self._plans = {f.name: self._plan(f) for f in self.fields}
+        self._plans = {}
+        for fc in fields:
+            criteria.of(fc).validate(fc, sets, coastlines.ids)
+            plan = criteria.of(fc).exact_plan(fc, self)
+            if plan is not None:
+                self._plans[fc.name] = plan
+        self.fields = tuple(f for f in fields if f.name in self._plans)
+        self.excluded = tuple(f.name for f in fields if f.name not in self._plans)
+        self._excluded_criteria = {f.name: f.criterion for f in fields
+                                   if f.name not in self._plans}
+        if not self.fields:
+            raise ConfigError("no coastline field to evaluate exactly; bathymetry fields have "
+                              "the raster as reference")
 
     @classmethod
-    def from_config(cls, config: Config | str | Path, **kwargs) -> "ExactField":
-        """Read the config (a path or a loaded :class:`Config`) and its coastlines."""
-        if not isinstance(config, Config):
-            config = load_config(config)
-        return cls(prepare(config), **kwargs)
+    def from_inputs(cls, inputs, **kwargs) -> "ExactField":
+        """From :func:`rasterfield.inputs.prepare`: the same coastlines, sets and grid as the
+        raster pipeline reads."""
+        return cls(inputs.coastlines, inputs.sets, inputs.config.fields, inputs.grid,
+                   floor_of(inputs.config, inputs.grid), **kwargs)
+
+    @classmethod
+    def from_config(cls, config, **kwargs) -> "ExactField":
+        """Read the config (a path, a dict or a :class:`Config`) and its coastlines."""
+        return cls.from_inputs(prepare(as_config(config)), **kwargs)
 
     @property
     def bound(self) -> dict:
@@ -235,67 +259,40 @@ class ExactField:
                           "refinement, certified per point", "spacing": self.spacing,
                 "max_error": "float64 rounding (about 1e-12 relative)", "statement": BOUND}
 
-    def _index(self, positions) -> _Index:
+    # what criteria use to build their plans and evaluate
+
+    def index(self, positions) -> _Index:
+        """The exact nearest-point index over the coastlines at ``positions`` (cached)."""
         key = tuple(np.unique(positions).tolist())
         if key not in self._indexes:
             seg_ids = np.flatnonzero(np.isin(self._segments[2], key))
             self._indexes[key] = _Index(self._segments, seg_ids, self.spacing)
         return self._indexes[key]
 
-    def _set(self, fc: FieldConfig, name: str) -> np.ndarray:
-        pos = self.inputs.sets.get(name, np.empty(0, np.int64))
+    def positions(self, fc: FieldConfig, name: str | None) -> np.ndarray:
+        """Positions of the coastlines of set ``name`` (all for None); ConfigError if empty."""
+        if name is None:
+            return self.everything
+        pos = self.sets.get(name, np.empty(0, np.int64))
         pos = pos[np.isin(pos, self._segments[2])]
         if not pos.size:
             raise ConfigError(f"field {fc.name!r}: set {name!r} has no coastline in reach of "
                               "the grid")
         return pos
 
-    def _plan(self, fc: FieldConfig) -> dict:
-        """The trees one field searches, built once."""
-        everything = np.arange(len(self.inputs.coastlines))
-        reach = (fc.cutoff * self._k_max + REACH_SLACK * self.grid.resolution if self.reduce
-                 else np.inf)
-        if fc.criterion == "proximity":
-            pos = everything if fc.set is None else self._set(fc, fc.set)
-            return {"reach": reach, "near": self._index(pos)}
-        if fc.criterion == "strait":
-            port, starboard = self._set(fc, fc.port), self._set(fc, fc.starboard)
-            common = np.intersect1d(port, starboard)
-            if common.size:
-                names = [self.inputs.coastlines.ids[k] for k in common[:5]]
-                raise ConfigError(f"field {fc.name!r}: coastline(s) {names} are in both the "
-                                  f"port set {fc.port!r} and the starboard set "
-                                  f"{fc.starboard!r}; the sets must be disjoint (Eq. 11)")
-            return {"reach": reach, "port": self._index(port),
-                    "starboard": self._index(starboard),
-                    "other": self._index(np.setdiff1d(everything, np.union1d(port, starboard)))}
-        group = self._set(fc, fc.set)
-        if group.size < 2:
-            raise ConfigError(f"field {fc.name!r}: set {fc.set!r} has {group.size} coastline in "
-                              "reach of the grid; a group needs two distinct coastlines")
-        plan = {"reach": reach, "near": self._index(group),
-                "other": self._index(np.setdiff1d(everything, group))}
-        if self.reduce:
-            plan.update(self._colour_trees(group, reach))
-        return plan
+    def reach(self, fc: FieldConfig) -> float:
+        """How far the searches of a field go (grid CRS units): its reach times the largest
+        scale factor plus :data:`REACH_SLACK` cells; unbounded without the reduction."""
+        if not self.reduce:
+            return np.inf
+        return fc.cutoff * self._k_max + REACH_SLACK * self.grid.resolution
 
-    def _colour_trees(self, group, reach) -> dict:
-        """Colour the group so that coastlines within ``reach`` of each other differ, and build
-        for each colour the tree of the neighbours of its coastlines (the paper's lists)."""
-        lines = self.inputs.coastlines.lines[group]
-        i, j = shapely.STRtree(lines).query(lines, predicate="dwithin", distance=reach)
-        edges = np.unique(np.sort(np.column_stack([i, j])[i != j], axis=1), axis=0)
-        colour = greedy_colouring(len(group), edges.reshape(-1, 2))
-        colour_of = np.full(len(self.inputs.coastlines), -1, np.int64)
-        colour_of[group] = colour
-        trees = []
-        for c in range(int(colour.max()) + 1):
-            mine = colour[edges] == c  # (e, 2): which end of each edge has colour c
-            neighbours = np.concatenate([edges[mine[:, 0], 1], edges[mine[:, 1], 0]])
-            trees.append(self._index(group[neighbours]) if neighbours.size else None)
-        return {"colour_of": colour_of, "colour_trees": trees,
-                "info": {"colours": len(trees), "pairs_within_reach": len(edges),
-                         "pairs": len(group) * (len(group) - 1) // 2}}
+    def scale(self, p) -> np.ndarray | float:
+        """Scale factor k at points (n, 2): projected length per true length (1 if not
+        stereographic)."""
+        if self._radius is None:
+            return 1.0
+        return scale_at(p[:, 0], p[:, 1], self._radius)
 
     def info(self, name: str) -> dict:
         """What the search reduction of field ``name`` used (colours, pairs), if anything."""
@@ -327,15 +324,14 @@ class ExactField:
         (n, 2) to the nearest coastline of the whole collection or of ``set``; unbounded; NaN
         outside the grid."""
         p, inside = self._inside_only(points)
-        pos = (np.arange(len(self.inputs.coastlines)) if set is None
-               else self.inputs.sets[set])
-        return self._scatter(self._index(pos).nearest(p)[0], inside)
+        pos = self.everything if set is None else self.sets[set]
+        return self._scatter(self.index(pos).nearest(p)[0], inside)
 
     def nearest_distinct(self, points, set: str) -> tuple[np.ndarray, np.ndarray]:
         """Distances (CRS units, float64 (n,) each) to the nearest coastline of ``set`` and to the
         nearest point on a *different* coastline of ``set`` (Eq. 18); unbounded, no reduction."""
         p, inside = self._inside_only(points)
-        index = self._index(self.inputs.sets[set])
+        index = self.index(self.sets[set])
         d1, l1, _ = index.nearest(p)
         d2 = index.nearest(p, exclude=l1)[0]
         return self._scatter(d1, inside), self._scatter(d2, inside)
@@ -344,12 +340,11 @@ class ExactField:
         """The pieces of field ``name`` at ``points`` (n, 2), each float64 (n,).
 
         ``criterion``: f (true length) clipped at f_max (beyond it the ramp saturates, and the
-        reduced search does not measure it). For strait and group fields also, in grid CRS units
-        as the cut-off compares them, ``width`` (w), ``d_near`` (distance
-        to the nearest coastline of the field's sets), ``d_other`` (to the nearest coastline in
-        none of them) and ``d_all``. With the reduced search, distances beyond the reach are
-        ``inf``; a group's width is ``inf`` where the cut-off decides without it. NaN outside
-        the grid.
+        reduced search does not measure it). For width criteria also, in grid CRS units as the
+        cut-off compares them, ``width`` (w), ``d_near`` (distance to the nearest coastline of
+        the field's sets), ``d_other`` (to the nearest coastline in none of them) and
+        ``d_all``. With the reduced search, distances beyond the reach are ``inf``; a group's
+        width is ``inf`` where the cut-off decides without it. NaN outside the grid.
         """
         fc = self._field(name)
         p, inside = self._inside_only(points)
@@ -393,7 +388,7 @@ class ExactField:
             if keep_parts:
                 parts[fc.name] = {k: self._scatter(v, inside) for k, v in out.items()}
         np.maximum(final, self.floor, out=final)
-        final *= self._scale(p)
+        final *= self.scale(p)
         return {"criteria": crit, "sizes": sizes, "final": self._scatter(final, inside),
                 "seconds": seconds, **({"parts": parts} if keep_parts else {})}
 
@@ -402,57 +397,17 @@ class ExactField:
             if fc.name == name:
                 return fc
         if name in self.excluded:
-            raise KeyError(f"field {name!r} is a bathymetry field: the raster is its reference")
+            kind = criteria.get(self._excluded_criteria[name])
+            raise KeyError(f"field {name!r} is a {kind.needs} field ({kind.name}) with no exact "
+                           "counterpart: the raster is its reference")
         raise KeyError(f"no field {name!r}; fields: {[f.name for f in self.fields]}")
 
     @staticmethod
     def _ramp(fc, f):
         return ramp(f, fc.f_min, fc.f_max, fc.size_min, fc.size_max, out=np.empty(len(f)))
 
-    def _scale(self, p) -> np.ndarray | float:
-        """Scale factor k at points (n, 2): projected length per true length (1 if not
-        stereographic)."""
-        if self._radius is None:
-            return 1.0
-        return 1.0 + (p[:, 0] ** 2 + p[:, 1] ** 2) / (4 * self._radius ** 2)
-
     def _evaluate(self, fc: FieldConfig, p) -> dict:
-        plan = self._plans[fc.name]
-        reach = plan["reach"]
-        if fc.criterion == "proximity":
-            d = plan["near"].nearest(p, reach)[0]
-            return {"criterion": np.minimum(d / self._scale(p), fc.f_max)}
-        w_max = fc.n * fc.f_max
-        d_other = plan["other"].nearest(p, reach)[0]
-        if fc.criterion == "strait":
-            # the alternative width |u - v| can stay below w_max while the farther set is up to
-            # w_max + d_near away
-            far = 2 * reach if fc.width == "alternative" else reach
-            d_p, _, u = plan["port"].nearest(p, far)
-            d_s, _, v = plan["starboard"].nearest(p, far)
-            d_near = np.minimum(d_p, d_s)
-            w = d_p + d_s if fc.width == "sum" else np.hypot(*(u - v).T)
-            w[np.isnan(w)] = np.inf
-        else:
-            d_near, l1, _ = plan["near"].nearest(p, reach)
-            # elsewhere the cut-off gives f_max whatever the second coastline is
-            need = np.flatnonzero((d_near <= d_other) & (d_near <= w_max))
-            d2 = np.full(len(p), np.inf)
-            if self.reduce:
-                colour = plan["colour_of"][l1[need]]
-                for c, index in enumerate(plan["colour_trees"]):
-                    mine = need[colour == c]
-                    if index is not None and mine.size:
-                        d2[mine] = index.nearest(p[mine], reach)[0]
-            else:
-                d2[need] = plan["near"].nearest(p[need], reach, exclude=l1[need])[0]
-            w = d_near + d2
-        d_all = np.minimum(d_near, d_other)
-        k = self._scale(p)
-        f = w / (fc.n * k)
-        f[(d_other < d_near) | (d_all > w_max * k)] = fc.f_max
-        return {"criterion": np.minimum(f, fc.f_max), "width": w, "d_near": d_near,
-                "d_other": d_other, "d_all": d_all}
+        return criteria.of(fc).exact(fc, self, self._plans[fc.name], p)
 
 
 def _as_points(points) -> np.ndarray:

@@ -188,16 +188,23 @@ def sphere_radius(crs: CRS) -> float | None:
     return None
 
 
+def scale_at(x, y, radius: float):
+    """Projected length per true length on the sphere of ``radius`` at points of a
+    :func:`stereographic_crs`: k = 1 + (x^2 + y^2) / (4 R^2), in the dtype of ``x`` and ``y``
+    (broadcast)."""
+    two_r = 2 * radius
+    return 1 + (x / two_r) ** 2 + (y / two_r) ** 2
+
+
 def scale_factor(grid: Grid, rows=slice(None)) -> np.ndarray | None:
-    """Projected length per true length on the sphere, k = 1 + rho^2 / (4 R^2), at the cell
-    centres of ``rows`` (float32, shape (rows, nx)); None when the grid is not stereographic
-    (its CRS units are then taken as true lengths)."""
+    """The scale factor :func:`scale_at` at the cell centres of ``rows`` (float32, shape (rows,
+    nx)); None when the grid is not stereographic (its CRS units are then taken as true
+    lengths)."""
     radius = sphere_radius(grid.crs)
     if radius is None:
         return None
-    x2 = (grid.x.astype(np.float32) / np.float32(2 * radius)) ** 2
-    y2 = (grid.y[rows].astype(np.float32) / np.float32(2 * radius)) ** 2
-    return 1 + x2[None, :] + y2[:, None]
+    return scale_at(grid.x.astype(np.float32)[None, :], grid.y[rows].astype(np.float32)[:, None],
+                    radius)
 
 
 def apply_scale(a: np.ndarray, grid: Grid, power: int) -> np.ndarray:
@@ -209,3 +216,15 @@ def apply_scale(a: np.ndarray, grid: Grid, power: int) -> np.ndarray:
     for r in range(0, grid.ny, 1024):
         a[r:r + 1024] *= scale_factor(grid, slice(r, r + 1024)) ** power
     return a
+
+
+def bilinear(values: np.ndarray, grid: Grid, x, y) -> np.ndarray:
+    """A grid of cell-centre values at points: bilinear between cell centres and constant beyond
+    the outer centres, as gmsh's Structured and PostView backgrounds read a size grid. float64,
+    shape of ``x``."""
+    from scipy import ndimage
+
+    row, col = grid.rowcol(x, y)
+    # output= interpolates in float64 without a float64 copy of the whole grid
+    return ndimage.map_coordinates(values, [np.ravel(row), np.ravel(col)], order=1,
+                                   mode="nearest", output=np.float64).reshape(np.shape(row))

@@ -32,6 +32,20 @@ def default_floor(resolution: float) -> float:
     return resolution / 10.0
 
 
+def floor_of(config, grid) -> float:
+    """The floor of a build: ``[size] floor``, else :func:`default_floor` of the grid."""
+    return config.size.floor or default_floor(grid.resolution)
+
+
+def final_size(size: np.ndarray, floor: float, grid) -> np.ndarray:
+    """The size gmsh reads from the minimum over fields (true lengths): floored, then in grid
+    CRS units (times the scale factor on a stereographic grid). In place."""
+    from rasterfield.grid import apply_scale
+
+    np.maximum(size, np.float32(floor), out=size)
+    return apply_scale(size, grid, +1)
+
+
 def gradation(size: np.ndarray, resolution: float, rate: float) -> np.ndarray:
     """Limit how fast the size grows away from small sizes: ``|grad size| <= rate``, in place.
 

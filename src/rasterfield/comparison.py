@@ -1,7 +1,7 @@
 """Raster against exact: how far the raster size field is from the exact one, in numbers.
 
 The raster side is what a mesher sees: the criteria and size grids of
-:func:`rasterfield.build.size_grid`, interpolated bilinearly at the sample points (gmsh's
+:func:`rasterfield.pipeline.size_grid`, interpolated bilinearly at the sample points (gmsh's
 Structured field does the same). The exact side is :class:`rasterfield.exact.ExactField` at the
 same points. Both are timed: raster = distance grids (rasterise + EDTs + criteria + ramps) plus the
 bilinear lookup; exact = its trees plus the evaluation.
@@ -32,16 +32,19 @@ from __future__ import annotations
 import json
 import math
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
-from rasterfield.build import prepare, size_grid
-from rasterfield.config import load_config
+from rasterfield import criteria, layout
+from rasterfield.config import as_config
 from rasterfield.exact import ExactField
-from rasterfield.grid import apply_scale, scale_factor
+from rasterfield.grid import bilinear, scale_factor
+from rasterfield.inputs import prepare
 from rasterfield.io._atomic import atomic_path
+from rasterfield.pipeline import size_grid
+from rasterfield.sizefield import final_size
 
 DEFAULT_POINTS = 100_000
 DISTANCE_BOUND_PX = 0.5 * math.sqrt(2)  # half a cell diagonal
@@ -72,13 +75,6 @@ def sample_points(grid, points: int | None = None, grid_step: int | None = None,
     return rng.uniform(low, high, (int(points), 2)), None
 
 
-def bilinear(values: np.ndarray, grid, points: np.ndarray) -> np.ndarray:
-    """Bilinear interpolation of a grid of cell-centre values at points (n, 2); float64 (n,)."""
-    row, col = grid.rowcol(points[:, 0], points[:, 1])
-    return ndimage.map_coordinates(values, [row, col], order=1, mode="nearest",
-                                   output=np.float64)
-
-
 def error_stats(raster: np.ndarray, exact: np.ndarray, points: np.ndarray,
                 resolution: float) -> dict:
     """max / mean / 99th percentile of ``|raster - exact|`` in CRS units and in pixels, and the
@@ -97,10 +93,10 @@ def error_stats(raster: np.ndarray, exact: np.ndarray, points: np.ndarray,
 
 def _bounds_px(fc, mode) -> dict:
     """Provable bounds (pixels) on |raster - exact| away from cut-off switches, or None."""
-    if fc.criterion == "strait" and fc.width == "alternative":
+    lipschitz = criteria.of(fc).lipschitz(fc)
+    if lipschitz is None:
         return {"criterion": None, "size": None}
-    # a distance is within 0.71 px at cell centres and has slope 1; f = (d + d') / n has 2 / n
-    lipschitz = 1.0 if fc.criterion == "proximity" else 2.0 / fc.n
+    # a distance is within 0.71 px at cell centres; f has slope `lipschitz` in the distances
     crit = DISTANCE_BOUND_PX * lipschitz
     if mode == "random":
         crit *= 2  # bilinear interpolation of a function of slope L is off by up to 0.71 px L
@@ -108,15 +104,15 @@ def _bounds_px(fc, mode) -> dict:
     return {"criterion": crit, "size": crit * slope}
 
 
-def run_compare(config_path, out_dir, points: int | None = None, grid_step: int | None = None,
+def run_compare(config, out_dir, points: int | None = None, grid_step: int | None = None,
                 seed: int = 0) -> dict:
     """Compare the raster and the exact size fields of a config; write ``compare.json`` and
     ``compare.png`` into ``out_dir`` and return the report.
 
     Parameters
     ----------
-    config_path : str or Path
-        The TOML config (as for ``rasterfield build``).
+    config : str, Path, dict or Config
+        The config (see :func:`rasterfield.config.as_config`).
     out_dir : str or Path
     points : int, optional
         Number of random points (seeded by ``seed``), uniform over the cell centres' hull.
@@ -133,94 +129,37 @@ def run_compare(config_path, out_dir, points: int | None = None, grid_step: int 
     """
     from rasterfield.plot import plot_compare
 
-    config = load_config(config_path)
-    t0 = time.perf_counter()
-    inputs = prepare(config)
-    t_prepare = time.perf_counter() - t0
+    config = as_config(config)
+    seconds = {}
+    with _timed(seconds, "prepare (shared)"):
+        inputs = prepare(config)
     grid, h = inputs.grid, inputs.grid.resolution
     pts, lattice = sample_points(grid, points, grid_step, seed)
     mode = "lattice" if lattice is not None else "random"
-
-    t0 = time.perf_counter()
-    raster = size_grid(config, keep_fields=True, inputs=inputs)
-    t_grids = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    ef = ExactField(inputs)
-    t_exact_build = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    exact = ef.evaluate(pts, keep_parts=True)
-    t_exact_eval = time.perf_counter() - t0
-
-    compared = {r.config.name: r for r in raster.fields if r.config.name not in ef.excluded}
-    t0 = time.perf_counter()
-    looked_up, lookup_s = {}, {}
-    for name, r in compared.items():
-        t1 = time.perf_counter()
-        looked_up[name] = (bilinear(np.minimum(r.criterion, np.float32(r.config.f_max)), grid,
-                                    pts), bilinear(r.size, grid, pts))
-        lookup_s[name] = time.perf_counter() - t1
-    if ef.excluded or config.size.gradation:
-        # the final size of the compared fields alone, before any gradation, as on the exact side
-        final_grid = np.full(grid.shape, np.inf, np.float32)
-        for r in compared.values():
-            np.minimum(final_grid, r.size, out=final_grid)
-        np.maximum(final_grid, np.float32(raster.floor), out=final_grid)
-        apply_scale(final_grid, grid, +1)
-    else:
-        final_grid = raster.size
-    raster_final = bilinear(final_grid, grid, pts)
-    t_lookup = time.perf_counter() - t0
+    with _timed(seconds, "raster distance grids"):
+        raster = size_grid(config, keep_fields=True, inputs=inputs)
+    with _timed(seconds, "exact build"):
+        ef = ExactField.from_inputs(inputs)
+    with _timed(seconds, "exact evaluation"):
+        exact = ef.evaluate(pts, keep_parts=True)
+    compared = [r for r in raster.fields if r.config.name not in ef.excluded]
+    with _timed(seconds, "raster lookup"):
+        looked_up = {r.config.name: _look_up(r, grid, pts) for r in compared}
+        raster_final = bilinear(_compared_final(raster, compared, config), grid,
+                                pts[:, 0], pts[:, 1])
+    seconds["raster"] = seconds["raster distance grids"] + seconds["raster lookup"]
+    seconds["exact"] = seconds["exact build"] + seconds["exact evaluation"]
 
     margin = CUTOFF_MARGIN_PX[mode]
     near_any = np.zeros(len(pts), bool)
     field_reports, errors_px = [], {}
-    for name, r in compared.items():
-        fc = r.config
-        rc, rs = looked_up[name]
-        ec, es = exact["criteria"][name], exact["sizes"][name]
-        near = np.zeros(len(pts), bool)
-        if fc.criterion != "proximity":
-            parts = exact["parts"][name]
-            with np.errstate(invalid="ignore"):  # inf - inf: both beyond reach, no switch
-                gap = np.fmin(np.abs(parts["d_other"] - parts["d_near"]),
-                              np.abs(parts["d_all"] - fc.n * fc.f_max))
-            near = np.nan_to_num(gap, nan=np.inf) < margin * h
+    for r in compared:
+        name = r.config.name
+        near = _near_cutoff(r.config, exact["parts"][name], margin * h)
         near_any |= near
-        away = ~near
-        bound = _bounds_px(fc, mode)
-        crit_away = error_stats(rc[away], ec[away], pts[away], h)
-        size_away = error_stats(rs[away], es[away], pts[away], h)
-        raster_s = raster.timings.stages.get(f"field {name!r} ({fc.criterion})", 0.0) \
-            + lookup_s[name]
-        field_reports.append({
-            "name": name, "criterion": fc.criterion,
-            **({"n": fc.n} if fc.n is not None else {}),
-            **({"width": fc.width} if fc.criterion == "strait" else {}),
-            "criterion_error": error_stats(rc, ec, pts, h),
-            "criterion_error_away_from_cutoff": crit_away,
-            "size_error": error_stats(rs, es, pts, h),
-            "size_error_away_from_cutoff": size_away,
-            "points_near_cutoff": int(near.sum()),
-            "bound_px": bound,
-            "within_bound": _within(crit_away, bound["criterion"]),
-            "search": ef.info(name),
-            "seconds": {"raster": raster_s, "exact": exact["seconds"][name],
-                        "ratio": exact["seconds"][name] / raster_s if raster_s > 0 else None},
-        })
-        errors_px[name] = (rc - ec) / h
+        field_reports.append(_field_report(r, looked_up[name], exact, ef, pts, near, mode, h))
+        errors_px[name] = (looked_up[name]["criterion"] - exact["criteria"][name]) / h
     errors_px["final size"] = (raster_final - exact["final"]) / h
-    # min over fields and the floor are 1-Lipschitz: the final size inherits the worst bound,
-    # in grid units (true size times the scale factor on a stereographic grid)
-    size_bounds = [f["bound_px"]["size"] for f in field_reports]
-    k = scale_factor(grid)
-    k_max = 1.0 if k is None else float(k.max())
-    final_bound = None if None in size_bounds else max(size_bounds) * k_max
-    final_away = error_stats(raster_final[~near_any], exact["final"][~near_any], pts[~near_any],
-                             h)
-
-    raster_total = t_grids + t_lookup
-    exact_total = t_exact_build + t_exact_eval
     report = {
         "config": str(config.path),
         "fingerprint": config.fingerprint(),
@@ -231,32 +170,106 @@ def run_compare(config_path, out_dir, points: int | None = None, grid_step: int 
                         else {"seed": seed}),
                      "points_outside_grid": int((~ef.inside(pts)).sum())},
         "reference": ef.bound,
-        "excluded_fields": [{"name": n, "reason": "bathymetry criterion: the raster is its own "
-                             "reference; left out of the final size on both sides"}
+        "excluded_fields": [{"name": n, "reason": "no exact counterpart (the raster is its own "
+                             "reference); left out of the final size on both sides"}
                             for n in ef.excluded],
         "cutoff_margin_px": margin,
         "fields": field_reports,
-        "final": {"size_error": error_stats(raster_final, exact["final"], pts, h),
-                  "size_error_away_from_cutoff": final_away,
-                  "points_near_cutoff": int(near_any.sum()), "bound_px": final_bound,
-                  "within_bound": _within(final_away, final_bound), "floor": raster.floor,
-                  "gradation": None if not config.size.gradation else
-                  f"[size] gradation = {config.size.gradation:g} is a raster post-process: "
-                  "left out on both sides"},
-        "seconds": {"prepare (shared)": t_prepare, "raster distance grids": t_grids,
-                    "raster lookup": t_lookup, "raster": raster_total,
-                    "exact build": t_exact_build, "exact evaluation": t_exact_eval,
-                    "exact": exact_total},
+        "final": _final_report(raster_final, exact["final"], pts, near_any, field_reports, grid,
+                               raster.floor, config),
+        "seconds": seconds,
         "raster_stages_s": raster.timings.stages,
-        "ratio_exact_over_raster": exact_total / raster_total,
-        "microseconds_per_point": {"raster": 1e6 * raster_total / len(pts),
-                                   "exact": 1e6 * exact_total / len(pts)},
+        "ratio_exact_over_raster": seconds["exact"] / seconds["raster"],
+        "microseconds_per_point": {"raster": 1e6 * seconds["raster"] / len(pts),
+                                   "exact": 1e6 * seconds["exact"] / len(pts)},
     }
     out_dir = Path(out_dir)
-    plot_compare(out_dir / "compare.png", pts, errors_px, grid, inputs.coastlines, lattice)
-    with atomic_path(out_dir / "compare.json") as tmp:
+    plot_compare(out_dir / layout.COMPARE_PNG, pts, errors_px, grid, inputs.coastlines, lattice)
+    with atomic_path(out_dir / layout.COMPARE_JSON) as tmp:
         tmp.write_text(json.dumps(report, indent=2))
     return report
+
+
+@contextmanager
+def _timed(seconds: dict, name: str):
+    t0 = time.perf_counter()
+    yield
+    seconds[name] = seconds.get(name, 0.0) + time.perf_counter() - t0
+
+
+def _look_up(result, grid, pts) -> dict:
+    """A raster field's criterion (clipped at f_max, as on the exact side) and size at points,
+    and the time the lookup took."""
+    t0 = time.perf_counter()
+    fc = result.config
+    out = {"criterion": bilinear(np.minimum(result.criterion, np.float32(fc.f_max)), grid,
+                                 pts[:, 0], pts[:, 1]),
+           "size": bilinear(result.size, grid, pts[:, 0], pts[:, 1])}
+    out["seconds"] = time.perf_counter() - t0
+    return out
+
+
+def _compared_final(raster, compared, config) -> np.ndarray:
+    """The raster's final size over the compared fields alone, before any gradation, as on the
+    exact side."""
+    if len(compared) == len(raster.fields) and not config.size.gradation:
+        return raster.size
+    final = np.full(raster.grid.shape, np.inf, np.float32)
+    for r in compared:
+        np.minimum(final, r.size, out=final)
+    return final_size(final, raster.floor, raster.grid)
+
+
+def _near_cutoff(fc, parts, margin) -> np.ndarray:
+    """Points within ``margin`` (CRS units) of a cut-off switch of a width field (exact side)."""
+    if not criteria.of(fc).is_width:
+        return np.zeros(len(parts["criterion"]), bool)
+    with np.errstate(invalid="ignore"):  # inf - inf: both beyond reach, no switch
+        gap = np.fmin(np.abs(parts["d_other"] - parts["d_near"]),
+                      np.abs(parts["d_all"] - fc.n * fc.f_max))
+    return np.nan_to_num(gap, nan=np.inf) < margin
+
+
+def _field_report(result, raster, exact, ef, pts, near, mode, h) -> dict:
+    fc = result.config
+    ec, es = exact["criteria"][fc.name], exact["sizes"][fc.name]
+    away = ~near
+    bound = _bounds_px(fc, mode)
+    crit_away = error_stats(raster["criterion"][away], ec[away], pts[away], h)
+    raster_s = result.seconds + raster["seconds"]
+    exact_s = exact["seconds"][fc.name]
+    return {
+        "name": fc.name, "criterion": fc.criterion, "params": fc.params,
+        "criterion_error": error_stats(raster["criterion"], ec, pts, h),
+        "criterion_error_away_from_cutoff": crit_away,
+        "size_error": error_stats(raster["size"], es, pts, h),
+        "size_error_away_from_cutoff": error_stats(raster["size"][away], es[away], pts[away], h),
+        "points_near_cutoff": int(near.sum()),
+        "bound_px": bound,
+        "within_bound": _within(crit_away, bound["criterion"]),
+        "search": ef.info(fc.name),
+        "seconds": {"raster": raster_s, "exact": exact_s,
+                    "ratio": exact_s / raster_s if raster_s > 0 else None},
+    }
+
+
+def _final_report(raster_final, exact_final, pts, near_any, field_reports, grid, floor,
+                  config) -> dict:
+    # min over fields and the floor are 1-Lipschitz: the final size inherits the worst bound,
+    # in grid units (true size times the scale factor on a stereographic grid)
+    size_bounds = [f["bound_px"]["size"] for f in field_reports]
+    k = scale_factor(grid)
+    k_max = 1.0 if k is None else float(k.max())
+    bound = None if None in size_bounds else max(size_bounds) * k_max
+    h = grid.resolution
+    away = error_stats(raster_final[~near_any], exact_final[~near_any], pts[~near_any], h)
+    return {"size_error": error_stats(raster_final, exact_final, pts, h),
+            "size_error_away_from_cutoff": away,
+            "points_near_cutoff": int(near_any.sum()), "bound_px": bound,
+            "within_bound": _within(away, bound), "floor": floor,
+            "gradation": None if not config.size.gradation else
+            f"[size] gradation = {config.size.gradation:g} is a raster post-process: "
+            "left out on both sides"}
 
 
 def _within(stats, bound_px):

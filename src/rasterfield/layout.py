@@ -1,0 +1,61 @@
+"""The output folder: the one place that names every file rasterfield writes or reads there.
+
+``build`` writes :func:`build_files`; ``mesh`` reuses a build only when :func:`reuse_files` are
+all there and match the build's manifest, and writes :data:`MESH_FILES`; ``compare`` writes
+:data:`COMPARE_FILES`. Paths are relative to the output folder, with ``/`` separators.
+"""
+
+from __future__ import annotations
+
+BUILD_JSON = "build.json"
+SIZE_TIF = "size.tif"
+SIZE_POS = "size.pos"
+SIZE_STRUCTURED = "size.structured"
+SIZE_PNG = "size.png"
+FIELDS_DIR = "fields"
+CRITERIA_DIR = "criteria"
+MESH_MSH = "mesh.msh"
+MESH_JSON = "mesh.json"
+MESH_PNG = "mesh.png"
+MESH_FILES = (MESH_MSH, MESH_JSON, MESH_PNG)
+COMPARE_JSON = "compare.json"
+COMPARE_PNG = "compare.png"
+COMPARE_FILES = (COMPARE_JSON, COMPARE_PNG)
+
+
+def field_tif(name: str) -> str:
+    """A field's ramped size."""
+    return f"{FIELDS_DIR}/{name}.tif"
+
+
+def criterion_tif(name: str) -> str:
+    """A field's criterion f (true lengths)."""
+    return f"{CRITERIA_DIR}/{name}.tif"
+
+
+def build_files(config, plot: bool = True) -> list[str]:
+    """Every file a build of ``config`` writes."""
+    files = [SIZE_TIF, SIZE_POS, SIZE_STRUCTURED, BUILD_JSON]
+    files += [f(fc.name) for fc in config.fields for f in (field_tif, criterion_tif)]
+    return files + ([SIZE_PNG] if plot else [])
+
+
+def reuse_files(config) -> list[str]:
+    """What ``mesh`` needs from a build to reuse it."""
+    return [SIZE_TIF, SIZE_POS, SIZE_STRUCTURED] + [criterion_tif(fc.name)
+                                                    for fc in config.fields]
+
+
+def is_build_output(relpath: str) -> bool:
+    """Whether a file in an output folder is one a build writes (of any config): what a new
+    build replaces. Mesh and compare files depend on the build, so a new build replaces them
+    too."""
+    top = relpath.split("/", 1)[0]
+    return (relpath in (SIZE_TIF, SIZE_POS, SIZE_STRUCTURED, SIZE_PNG, BUILD_JSON)
+            or top in (FIELDS_DIR, CRITERIA_DIR) or is_mesh_output(relpath)
+            or relpath in COMPARE_FILES)
+
+
+def is_mesh_output(relpath: str) -> bool:
+    """Whether a file is one ``mesh`` writes (what a new mesh replaces)."""
+    return relpath in MESH_FILES or relpath.startswith("mesh.")

@@ -1,0 +1,315 @@
+"""The mesh report: pure numpy and shapely on nodes, triangles and edges (no gmsh).
+
+Quality, size conformity, the checks of the 1D mesh (crossing boundary edges, paper Sec. 2.3) and
+the elements across every width field.
+
+Elements across
+---------------
+For every width field (strait, group) the narrowest cross-sections are sampled from its criterion
+grid (``criteria/<name>.tif``: f = w / n inside the field, f_max beyond): the cells of smallest w
+in the sea, at least two widths apart. Each cross-section is the segment between the nearest
+points of its two shores (as the criterion defines them: port and starboard, or the nearest and
+the nearest *different* coastline of a group). Two counts are reported for each:
+
+``edges_crossed``
+    mesh edges the segment crosses. A segment through a layer of triangles usually crosses two
+    edges per layer (one between layers, one inside it), so this is about twice the number of
+    elements across.
+``layers``
+    the fewest mesh edges on any path of edges from one coast to the other within a corridor one
+    width wide around the segment: the number of element layers between the coasts. Equilateral
+    triangles of side w / n give about 1.15 n, right triangles aligned with the strait n. This is
+    the count to hold against the paper's "n elements across".
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from scipy import sparse
+from scipy.sparse import csgraph
+
+from rasterfield import criteria
+from rasterfield.config import Config
+from rasterfield.geometry import SeaGeometry
+from rasterfield.grid import Grid, bilinear
+from rasterfield.timing import format_timings
+
+SECTIONS_PER_FIELD = 8
+
+
+class MeshError(ValueError):
+    """Meshing refused or failed; the message says why and, for boundaries, where."""
+
+@dataclass
+class Mesh:
+    """A triangle mesh read back from gmsh.
+
+    Attributes
+    ----------
+    xy : ndarray of float64, shape (n, 2)
+        Node coordinates (CRS units).
+    triangles : ndarray of int64, shape (m, 3)
+        Node indices (rows of ``xy``) of each triangle.
+    quality : ndarray of float64, shape (m,)
+        gmsh's gamma quality (inscribed / circumscribed radius, normalised to 1 for equilateral).
+    boundary : ndarray of int64, shape (k, 2)
+        Node indices of the 1D elements on the coast curves.
+    boundary_piece : ndarray of int64, shape (k,)
+        Index into the geometry's pieces of the coast piece of each boundary element.
+    warnings : list of str
+        gmsh's warnings and errors while meshing.
+    refinement : dict
+        Where the 1D mesh crossed itself and was refined (see :func:`mesh_curves`).
+    """
+
+    xy: np.ndarray
+    triangles: np.ndarray
+    quality: np.ndarray
+    boundary: np.ndarray
+    boundary_piece: np.ndarray
+    warnings: list = field(default_factory=list)
+    refinement: dict = field(default_factory=dict)
+
+    def edges(self) -> np.ndarray:
+        """Unique edges (e, 2) of the triangles, as node index pairs (smaller first)."""
+        t = self.triangles
+        e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+        return np.unique(e, axis=0)
+
+def boundary_crossings(xy: np.ndarray, edges: np.ndarray):
+    """Pairs of boundary edges that cross or overlap: ``(lines, a, b)``, the edges as shapely
+    lines and the indices of the two edges of each pair (``a < b``)."""
+    lines = shapely.linestrings(xy[edges])
+    a, b = shapely.STRtree(lines).query(lines, predicate="intersects")
+    a, b = a[a < b], b[a < b]
+    ea, eb = edges[a], edges[b]
+    shared = (ea[:, :1] == eb).any(axis=1) | (ea[:, 1:] == eb).any(axis=1)
+    # edges sharing a node meet there and must meet nowhere else
+    bad = ~shared | ~shapely.touches(lines[a], lines[b])
+    return lines, a[bad], b[bad]
+
+def check_boundary(xy: np.ndarray, edges: np.ndarray, piece: np.ndarray,
+                   geometry: SeaGeometry, refinement: dict | None = None) -> None:
+    """Refuse a 1D mesh whose edges cross or overlap (paper Sec. 2.3).
+
+    Parameters
+    ----------
+    xy : ndarray (n, 2)
+        Node coordinates.
+    edges : ndarray of int (e, 2)
+        Node indices of the boundary edges.
+    piece : ndarray of int (e,)
+        Piece of ``geometry`` each edge belongs to (names the coastlines in the message).
+    refinement : dict, optional
+        What :func:`mesh_curves` tried, for the message.
+
+    Raises
+    ------
+    MeshError
+        Naming the coastlines of the first crossings and where they are.
+    """
+    lines, a, b = boundary_crossings(xy, edges)
+    if not len(a):
+        return
+    places = []
+    for i, j in list(zip(a, b))[:5]:
+        p = shapely.intersection(lines[i], lines[j]).representative_point()
+        names = [", ".join(geometry.pieces[piece[k]].names) or "open boundary" for k in (i, j)]
+        places.append(f"{names[0]} / {names[1]} at x={p.x:.6g}, y={p.y:.6g}")
+    tried = (f" after {refinement['retries']} refinement(s) at {refinement['places']} place(s)"
+             if refinement and refinement["retries"] else "")
+    raise MeshError(
+        f"the 1D mesh has {len(a)} pair(s) of crossing or overlapping boundary edges{tried}, "
+        f"where coastlines are closer than the local size: {'; '.join(places)}. Refine there (a "
+        "strait or group field between those coastlines, or a smaller size_min) or merge them")
+
+def quality(q: np.ndarray) -> dict:
+    """min / mean / 5th percentile of gmsh's gamma quality per triangle."""
+    return {"min": float(q.min()), "mean": float(q.mean()), "p5": float(np.percentile(q, 5))}
+
+def size_conformity(xy: np.ndarray, edges: np.ndarray, size: np.ndarray, grid: Grid) -> dict:
+    """Edge length over the size field at the edge's midpoint, for every mesh edge.
+
+    The size is the bilinear interpolation of the size grid (what the backgrounds give).
+    Returns ``{"median", "p5", "p95"}``: 1 is a mesh that follows the field exactly.
+    """
+    a, b = xy[edges[:, 0]], xy[edges[:, 1]]
+    mid = (a + b) / 2
+    ratio = np.hypot(*(b - a).T) / bilinear(size, grid, mid[:, 0], mid[:, 1])
+    p5, median, p95 = np.percentile(ratio, [5, 50, 95])
+    return {"median": float(median), "p5": float(p5), "p95": float(p95)}
+
+def elements_across(config: Config, inputs, read_criterion, geometry: SeaGeometry, mesh: Mesh,
+                    edges: np.ndarray, size: np.ndarray, grid: Grid,
+                    per_field: int = SECTIONS_PER_FIELD) -> list[dict]:
+    """Elements across the narrowest cross-sections of every width field (strait, group).
+
+    ``read_criterion(name) -> (criterion grid, Grid)`` reads a field's criterion (one at a
+    time, to keep memory low). Returns one dict per field: ``name``, ``criterion``, ``n``, ``sections`` (each with ``x``,
+    ``y`` of its middle, ``width`` (CRS units), ``design`` = width / size at the middle, the
+    count the size field asks for there (below n where size_min or the floor caps it), ``layers``
+    and ``edges_crossed``, see the module docstring) and the ``min`` / ``median`` of each.
+    """
+    out = []
+    fields = [f for f in config.fields if criteria.of(f).is_width]
+    if not fields:
+        return out
+    sea = geometry.polygons()
+    shapely.prepare(sea)
+    graph = _graph(mesh, edges)
+    ids = np.array(inputs.coastlines.ids, dtype=object)
+    for fc in fields:
+        crit, cgrid = read_criterion(fc.name)
+        sections = []
+        for p, s, p_ids, s_ids in narrowest_sections(crit, cgrid, fc, inputs, sea, per_field):
+            mid = (p + s) / 2
+            width = float(np.hypot(*(s - p)))
+            sections.append({
+                "x": float(mid[0]), "y": float(mid[1]), "width": width,
+                "design": width / float(bilinear(size, grid, mid[0], mid[1])),
+                "layers": _layers(graph, mesh.xy, _coast_nodes(mesh, geometry, ids[p_ids]),
+                                  _coast_nodes(mesh, geometry, ids[s_ids]), p, s),
+                "edges_crossed": _edges_crossed(mesh.xy, edges, p, s)})
+        entry = {"name": fc.name, "criterion": fc.criterion, "n": fc.n, "sections": sections}
+        for key in ("layers", "edges_crossed", "design"):
+            v = [c[key] for c in sections if c[key] is not None]
+            entry[key] = ({"min": min(v), "median": float(np.median(v))} if v else None)
+        out.append(entry)
+    return out
+
+def narrowest_sections(crit: np.ndarray, grid: Grid, fc, inputs, sea, most: int,
+                       candidates: int = 20000) -> list[tuple]:
+    """Up to ``most`` cross-sections ``(p, s, p_coastlines, s_coastlines)``, narrowest first:
+    the port and starboard points and the indices (into the coastlines) of each side.
+
+    The cells of smallest criterion inside the field (f < f_max) and in the sea are taken in
+    order, each at least two widths from those already taken; the section is the segment between
+    the nearest points of the field's two coastlines to the cell. Sections that leave the sea
+    (the two nearest points on either side of an island) are skipped.
+    """
+    inside = np.flatnonzero(crit.ravel() < fc.f_max * (1 - 1e-6))
+    if not inside.size:
+        return []
+    values = crit.ravel()[inside]
+    if values.size > candidates:
+        smallest = np.argpartition(values, candidates)[:candidates]
+        inside, values = inside[smallest], values[smallest]
+    order = inside[np.argsort(values, kind="stable")]
+    row, col = np.divmod(order, grid.nx)
+    x, y = grid.x[col], grid.y[row]
+    wet = shapely.contains_xy(sea, x, y)
+    x, y, f = x[wet], y[wet], crit.ravel()[order][wet]
+    kind = criteria.of(fc)
+    free = np.ones(len(x), bool)
+    out = []
+    while len(out) < most and free.any():
+        k = int(np.argmax(free))
+        point = shapely.Point(x[k], y[k])
+        free &= np.hypot(x - x[k], y - y[k]) > 2 * kind.width(fc, f[k])
+        sides, members = kind.sides(fc, inputs.coastlines, inputs.sets, point)
+        p, s = (np.array(shapely.shortest_line(point, side).coords[1]) for side in sides)
+        if np.array_equal(p, s):  # the two coastlines touch: no width to cross
+            continue
+        t = np.linspace(0.05, 0.95, 19)[:, None]
+        along = p + t * (s - p)
+        if shapely.contains_xy(sea, along[:, 0], along[:, 1]).all():
+            out.append((p, s, *members))
+    return out
+
+def _graph(mesh: Mesh, edges: np.ndarray) -> sparse.csr_matrix:
+    n = len(mesh.xy)
+    ones = np.ones(len(edges), np.int8)
+    return sparse.coo_matrix((ones, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
+
+def _coast_nodes(mesh: Mesh, geometry: SeaGeometry, coastline_ids) -> np.ndarray:
+    """Mesh nodes on the coast pieces that run along any of these coastlines."""
+    wanted = set(coastline_ids)
+    along = np.array([bool(wanted & set(p.names)) for p in geometry.pieces])
+    return np.unique(mesh.boundary[along[mesh.boundary_piece]])
+
+def _layers(graph, xy, port_nodes, starboard_nodes, p, s) -> int | None:
+    """Fewest mesh edges from the port coast's nodes to the starboard coast's nodes inside the
+    corridor of half-width |s - p| / 2 around the segment ``p``-``s``; None if the corridor is
+    cut. Only the section's own two coastlines count as ends: an island or a third coast inside
+    the corridor is a node like any other (it once counted as an end, giving 0 or 1 layer)."""
+    if not len(port_nodes) or not len(starboard_nodes):
+        return None
+    d = s - p
+    length = float(np.hypot(*d))
+    u = d / length
+    rel = xy - p
+    t = rel @ u / length
+    perp = np.abs(rel @ np.array([-u[1], u[0]])) / length
+    corridor = (t > -0.5) & (t < 1.5) & (perp <= 0.5)
+    # the nodes nearest the section's ends are in, even where the corridor misses the coast
+    corridor[port_nodes[np.argmin(np.hypot(*(xy[port_nodes] - p).T))]] = True
+    corridor[starboard_nodes[np.argmin(np.hypot(*(xy[starboard_nodes] - s).T))]] = True
+    nodes = np.flatnonzero(corridor)
+    src = np.flatnonzero(np.isin(nodes, port_nodes))
+    dst = np.flatnonzero(np.isin(nodes, starboard_nodes))
+    sub = graph[nodes][:, nodes]
+    dist = csgraph.dijkstra(sub, directed=False, unweighted=True, indices=src, min_only=True)
+    best = dist[dst].min()
+    return int(best) if math.isfinite(best) else None
+
+def _edges_crossed(xy, edges, p, s) -> int:
+    """Number of mesh edges that the segment p-s properly crosses."""
+    a, b = xy[edges[:, 0]], xy[edges[:, 1]]
+    lo, hi = np.minimum(p, s), np.maximum(p, s)
+    near = ((np.maximum(a, b) >= lo) & (np.minimum(a, b) <= hi)).all(axis=1)
+    a, b = a[near], b[near]
+
+    def side(o, q, r):
+        return np.sign((q[..., 0] - o[..., 0]) * (r[..., 1] - o[..., 1])
+                       - (q[..., 1] - o[..., 1]) * (r[..., 0] - o[..., 0]))
+
+    crossed = (side(p, s, a) * side(p, s, b) < 0) & (side(a, b, p) * side(a, b, s) < 0)
+    return int(crossed.sum())
+
+def format_report(report: dict) -> str:
+    """The mesh report as a few lines of text for the terminal."""
+    q, c, g = report["quality_gamma"], report["size_conformity"], report["geometry"]
+    lines = [
+        f"mesh: {report['nodes']:,} nodes, {report['triangles']:,} triangles "
+        f"(background {report['background']}, {report['algorithm']}; size grid "
+        f"{'reused' if report['build_reused'] else 'built'})",
+        f"quality gamma: min {q['min']:.3f}, mean {q['mean']:.3f}, 5th percentile {q['p5']:.3f}",
+        f"size conformity (edge length / size at midpoint): median {c['median']:.3f}, "
+        f"5th {c['p5']:.3f}, 95th {c['p95']:.3f}",
+        f"geometry: {g['surfaces']} surface(s), {g['coast_curves']} coast curve(s), "
+        f"{g['islands_kept']} island(s) kept, {g['islands_dropped']} dropped as too small, "
+        f"{g['coast_points_kept']:,} of {g['coast_points_in']:,} coast points kept "
+        f"(coarsen {g['coarsen']:g}), {g['coast_points_added']:,} added on segments longer "
+        "than the size",
+    ]
+    if g["coarsening_reduced_for"]:
+        lines.append(f"coarsening reduced for: {', '.join(g['coarsening_reduced_for'][:10])}")
+    if g["close_coastlines"]:
+        lines.append(f"{len(g['close_coastlines'])} pair(s) of coastlines closer than the local "
+                     "size (see mesh.json close_coastlines)")
+    r = report["boundary_refinement"]
+    if r and r["places"]:
+        lines.append(f"crossing coast 1D meshes resolved: size capped at {r['places']} place(s) "
+                     f"in {r['retries']} retr{'y' if r['retries'] == 1 else 'ies'} (see mesh.json "
+                     "boundary_refinement)")
+    for e in report["elements_across"]:
+        if e["layers"] is None:
+            lines.append(f"elements across {e['name']!r}: no cross-section found in the sea")
+            continue
+        lines.append(
+            f"elements across {e['name']!r} ({e['criterion']}, n = {e['n']:g}, "
+            f"{len(e['sections'])} narrowest sections): layers min {e['layers']['min']}, median "
+            f"{e['layers']['median']:g}; edges crossed min {e['edges_crossed']['min']}, median "
+            f"{e['edges_crossed']['median']:g}; width / size there min "
+            f"{e['design']['min']:.3g}, median {e['design']['median']:.3g}")
+    if "exact" in report:
+        x = report["exact"]
+        lines.append(f"exact sizes: {x['curve_samples']:,} curve samples (one batch), "
+                     f"{x['surface_callbacks']:,} surface callbacks; fields left out: "
+                     f"{x['fields_left_out'] or 'none'}")
+    lines += format_timings(report)
+    return "\n".join(lines)

@@ -1,0 +1,250 @@
+"""The raster pipeline: inputs -> rasters -> distances -> criteria -> ramps -> min -> outputs.
+
+Every raster is computed on the work grid (the output grid grown by the halo of
+:func:`rasterfield.inputs.prepare`) and cropped to the output grid; each criterion module
+(:mod:`rasterfield.criteria`) computes its own field from a :class:`Work`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rasterfield import criteria, layout
+from rasterfield.config import Config, FieldConfig
+from rasterfield.grid import Grid
+from rasterfield.inputs import Inputs, prepare
+from rasterfield.sizefield import final_size, floor_of, gradation, ramp
+from rasterfield.timing import Timings, peak_memory
+
+log = logging.getLogger(__name__)
+
+
+class Work:
+    """What a criterion computes its field from: the work grid, the coastline sets as lines,
+    masks and distances on it, and the depth on the output grid.
+
+    The distance to all coastlines is computed once and shared by every field (do not modify
+    it); everything else is computed when asked and not kept.
+    """
+
+    def __init__(self, inputs: Inputs, timings: Timings):
+        self.inputs = inputs
+        self.grid = inputs.work
+        self.out = inputs.grid
+        h = inputs.halo
+        self._crop = (slice(h, h + self.out.ny), slice(h, h + self.out.nx))
+        self._timings = timings
+        self._d_all = None
+        self._depth = None
+
+    def lines(self, set_name: str | None = None) -> np.ndarray:
+        """The coastlines of a set (all of them for None), shapely lines in the grid CRS."""
+        coast = self.inputs.coastlines
+        return coast.lines if set_name is None else coast.lines[self.inputs.sets[set_name]]
+
+    def mask(self, set_name: str | None = None) -> np.ndarray:
+        """Source cells of a set on the work grid (bool)."""
+        from rasterfield import rasterize
+
+        return rasterize.source_mask(self.lines(set_name), self.grid)
+
+    def distance(self, set_name: str | None = None) -> np.ndarray:
+        """Distance (float32, true lengths) on the work grid to the coastlines of a set, or to
+        all coastlines for None (shared: do not modify)."""
+        from rasterfield import distance
+
+        if set_name is not None:
+            return distance.distance(self.mask(set_name), self.grid)
+        if self._d_all is None:
+            with self._timings.stage("rasterize + distance (all coastlines)"):
+                self._d_all = distance.distance(self.mask(), self.grid)
+        return self._d_all
+
+    def crop(self, a: np.ndarray) -> np.ndarray:
+        """The output grid's part of a work-grid array (a view)."""
+        return a[self._crop]
+
+    def depth(self):
+        """The DEM on the output grid and its report (bathymetry criteria need no halo: they
+        see no coastline), read once."""
+        if self._depth is None:
+            from rasterfield.bathymetry import read_depth
+
+            b = self.inputs.config.bathymetry
+            depth, report = read_depth(b["path"], self.out, positive=b.get("positive", "down"),
+                                       resampling=b.get("resampling", "bilinear"),
+                                       min_depth=b.get("dry_depth", 0.0))
+            log.info("depth from %s: %d wet, %d dry, %d nodata cells (dry and nodata: no "
+                     "constraint)", b["path"], report["wet"], report["dry"], report["nodata"])
+            self._depth = depth, report
+        return self._depth
+
+
+@dataclass
+class FieldResult:
+    """One field on the output grid: its criterion f and its size, as true lengths (CRS units;
+    on a stereographic grid, metres on the sphere, see :func:`rasterfield.grid.scale_factor`),
+    what its criterion reported and the wall time it took (s)."""
+
+    config: FieldConfig
+    criterion: np.ndarray
+    size: np.ndarray
+    info: dict
+    seconds: float = 0.0
+
+
+def iter_fields(inputs: Inputs, timings: Timings | None = None):
+    """Compute the fields one after the other, yielding a :class:`FieldResult` for each.
+
+    Only one field's grids are alive at a time (plus the distance to all coastlines, which every
+    coastline field shares), which keeps peak memory per cell constant in the number of fields.
+    """
+    timings = timings or Timings()
+    work = Work(inputs, timings)
+    for fc in inputs.config.fields:
+        t0 = time.perf_counter()
+        with timings.stage(f"field {fc.name!r} ({fc.criterion})"):
+            f, info = criteria.of(fc).raster(fc, work)
+            size = ramp(f, fc.f_min, fc.f_max, fc.size_min, fc.size_max)
+        yield FieldResult(fc, f, size, info, time.perf_counter() - t0)
+        del f, size  # before the next field allocates its own
+
+
+@dataclass
+class SizeGrid:
+    """The final size field on the output grid, in grid CRS units (what gmsh reads; on a
+    stereographic grid the true size times the scale factor), and what was computed on the way."""
+
+    grid: Grid
+    size: np.ndarray
+    floor: float
+    fields: list
+    inputs: Inputs
+    timings: Timings
+
+
+def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
+              timings=None) -> SizeGrid:
+    """The minimum over all fields of their ramped sizes, floored at ``[size] floor``.
+
+    ``sink(FieldResult)`` is called with each field as it is computed (the build writes its
+    GeoTIFFs there); with ``keep_fields`` the results are kept in ``SizeGrid.fields``, else a
+    summary dict of each. ``inputs`` (from :func:`prepare`) saves reading the coastlines again.
+    """
+    timings = timings or Timings()
+    inputs = inputs or prepare(config, timings)
+    size = np.full(inputs.grid.shape, np.inf, np.float32)
+    summaries = []
+    for result in iter_fields(inputs, timings):
+        np.minimum(size, result.size, out=size)
+        summaries.append(result if keep_fields else _summary(result))
+        if sink is not None:
+            sink(result)
+        del result
+    floor = floor_of(config, inputs.grid)
+    final_size(size, floor, inputs.grid)
+    if config.size.gradation:
+        with timings.stage("gradation"):
+            gradation(size, inputs.grid.resolution, config.size.gradation)
+    return SizeGrid(inputs.grid, size, floor, summaries, inputs, timings)
+
+
+def _summary(result: FieldResult) -> dict:
+    fc = result.config
+    sample = _sample(result.size)
+    return {"name": fc.name, "criterion": fc.criterion,
+            "ramp": {k: getattr(fc, k) for k in ("f_min", "f_max", "size_min", "size_max")},
+            **({"n": fc.n} if fc.n is not None else {}),
+            "size_min": float(result.size.min()), "size_median": float(np.median(sample)),
+            "size_max": float(result.size.max()),
+            "criterion_min": float(np.min(result.criterion)), **result.info}
+
+
+def _sample(a: np.ndarray, most: int = 4_000_000) -> np.ndarray:
+    step = max(1, math.ceil(math.sqrt(a.size / most)))
+    return a[::step, ::step]
+
+
+def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = True) -> dict:
+    """Compute the size field of ``config`` and write every output into ``out_dir``.
+
+    Outputs (:func:`rasterfield.layout.build_files`): ``size.tif``, ``fields/<name>.tif``,
+    ``criteria/<name>.tif``, ``size.pos`` (adaptive binary view), ``size.structured``,
+    ``size.png`` and ``build.json``. They are written into a staging folder and moved into
+    place only when all succeeded, so a failed build leaves no partial output.
+
+    Returns the report that is written to ``build.json``.
+    """
+    from rasterfield.io.geotiff import write_geotiff
+    from rasterfield.io.pos import write_pos
+    from rasterfield.io.structured import write_structured
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stage = out_dir / f".staging-{os.getpid()}"
+    shutil.rmtree(stage, ignore_errors=True)
+    t_start = time.perf_counter()
+    try:
+        def sink(result: FieldResult):
+            with timings.stage(f"write field {result.config.name!r}"):
+                write_geotiff(stage / layout.criterion_tif(result.config.name),
+                              result.criterion, grid, f"criterion {result.config.criterion}")
+                write_geotiff(stage / layout.field_tif(result.config.name), result.size,
+                              grid, "size")
+
+        timings = Timings()
+        inputs = prepare(config, timings)
+        grid = inputs.grid
+        result = size_grid(config, sink=sink, inputs=inputs, timings=timings)
+        size = result.size
+        with timings.stage("write size.tif"):
+            write_geotiff(stage / layout.SIZE_TIF, size, grid, "size")
+        with timings.stage("write size.structured"):
+            write_structured(stage / layout.SIZE_STRUCTURED, size, grid)
+        with timings.stage("write size.pos"):
+            pos = write_pos(stage / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
+        if plot:
+            from rasterfield.plot import plot_size
+            with timings.stage("write size.png"):
+                plot_size(stage / layout.SIZE_PNG, size, grid, inputs.coastlines)
+        report = {
+            "config": str(config.path),
+            "fingerprint": config.fingerprint(),
+            "grid": grid.to_dict(),
+            "halo_cells": inputs.halo,
+            "cells": grid.size,
+            "work_cells": inputs.work.size,
+            "floor": result.floor,
+            "size": {"min": float(size.min()), "median": float(np.median(_sample(size))),
+                     "max": float(size.max())},
+            "fields": result.fields,
+            "coastlines": {"kept": len(inputs.coastlines) if inputs.coastlines else 0,
+                           "invalid_polygons": inputs.coastlines.invalid
+                           if inputs.coastlines else 0,
+                           "skipped": inputs.skipped,
+                           "sets": {k: int(v.size) for k, v in inputs.sets.items()}},
+            "pos": pos,
+            "timings_s": timings.stages,
+            "peak_memory_after_stage_bytes": timings.peaks,
+            "total_s": time.perf_counter() - t_start,
+            "peak_memory_bytes": peak_memory(),
+        }
+        report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / inputs.work.size
+        (stage / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
+        for src in sorted(stage.rglob("*")):
+            if src.is_file():
+                dst = out_dir / src.relative_to(stage)
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(src, dst)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return report
