@@ -81,9 +81,12 @@ def commit_in_process(out: Path, version: str):
 
 @pytest.fixture
 def out(tmp_path) -> Path:
+    return make_out(tmp_path / "out")
+
+
+def make_out(out: Path) -> Path:
     """OUT holding version A (committed) and the user's own files."""
-    out = tmp_path / "out"
-    out.mkdir()
+    out.mkdir(parents=True)
     for rel, data in FOREIGN.items():
         (out / rel).parent.mkdir(parents=True, exist_ok=True)
         (out / rel).write_bytes(data)
@@ -191,21 +194,19 @@ def check_after_kill(out, old, new, fallback):
 @pytest.mark.parametrize("mode", ["exchange", "fallback"])
 def test_sigkill_at_every_step_of_a_commit_leaves_old_or_new_complete_output(
         tmp_path, out, mode):
-    probe = child(tmp_path, tmp_path / "probe" / "out", mode, -1)
+    probe = child(tmp_path, make_out(tmp_path / "probe" / "out"), mode, -1)
     n_events = int(probe.stdout.read().split()[-1])
     assert probe.wait() == 0 and n_events >= 20
     old, new = expected("A"), expected("B")
     seen = {"old": 0, "new": 0}
-    mixed = 0
     for k in range(1, n_events + 1):
         proc = child(tmp_path, out, mode, k)
         assert wait_line(proc) == "PAUSE"
         kill(proc)
-        mixed += check_after_kill(out, old, new, mode == "fallback")
+        assert check_after_kill(out, old, new, mode == "fallback") == 0, f"kill point {k}: a mix"
         seen["old" if tree(out) == old else "new"] += 1
         commit_in_process(out, "A")  # the next writer cleans what the killed one left
         assert stale(out) == [] and tree(out) == old
-    assert mixed == 0
     # the kills reached both sides of the commit point
     assert seen["old"] > 0 and seen["new"] > 0, seen
 
@@ -213,16 +214,14 @@ def test_sigkill_at_every_step_of_a_commit_leaves_old_or_new_complete_output(
 def test_sigkill_at_random_moments_of_repeated_commits(tmp_path, out):
     rng = random.Random(12)
     old, new = expected("A"), expected("B")
-    mixed = 0
-    for _ in range(12):
+    for trial in range(12):
         proc = child(tmp_path, out, "loop")
         assert wait_line(proc) == "READY"
         time.sleep(rng.uniform(0.0, 0.15))
         kill(proc)
-        mixed += check_after_kill(out, old, new, False)
+        assert check_after_kill(out, old, new, False) == 0, f"trial {trial}: a mix"
         commit_in_process(out, "A")
         assert stale(out) == []
-    assert mixed == 0
 
 
 def test_stale_staging_of_a_killed_run_is_removed_by_the_next_writer(tmp_path, out):
@@ -248,7 +247,7 @@ def _fail_on_call(monkeypatch, target, name, n, exc):
 
 
 @pytest.mark.parametrize("target, name, n, fallback", [
-    (os, "link", 1, False), (os, "link", 2, False), (os, "mkdir", 1, False),
+    (os, "link", 1, False), (os, "link", 2, False), (txn.shutil, "copymode", 1, False),
     (txn, "_exchange", 1, False), (os, "rename", 1, True), (os, "rename", 2, True),
 ])
 def test_commit_failing_half_way_leaves_the_old_output(monkeypatch, out, target, name, n,
