@@ -9,7 +9,7 @@ import rasterio.shutil
 from affine import Affine
 from rasterio.warp import transform
 
-from rasterfield.bathymetry import (hessian, hessian_criterion, read_depth,
+from rasterfield.bathymetry import (RESAMPLING, hessian, hessian_criterion, read_depth,
                                     wavelength_criterion)
 from rasterfield.grid import Grid
 
@@ -259,8 +259,11 @@ def test_missing_file_names_path(tmp_path):
         read_depth(missing, GRID)
 
 
-@pytest.mark.parametrize("kwargs, word", [({"positive": "upward"}, "'upward'"),
-                                          ({"resampling": "bicubic"}, "'bicubic'"),
+@pytest.mark.parametrize("kwargs, word", [
+    ({"positive": "upward"}, r"\[bathymetry\] positive = 'upward': must be one of \['down', 'up'\]"),
+    ({"resampling": "bicubic"}, r"\[bathymetry\] resampling = 'bicubic': must be one of "
+                                r"\['nearest', 'bilinear', 'cubic'"),
+    ({"resampling": "gauss"}, r"resampling = 'gauss': must be one of"),
                                           ({"min_depth": "shallow"}, "min_depth")])
 def test_bad_options_are_named(tmp_path, kwargs, word):
     with pytest.raises(ValueError, match=word):
@@ -274,3 +277,19 @@ def test_bad_variant_and_parameters_are_named():
         wavelength_criterion(np.ones(3), 1.0, 1.0, 1.0, min_depth=0.0)
     with pytest.raises(ValueError, match="h_ref"):
         hessian_criterion(np.ones((3, 3)), 1.0, -1.0)
+
+
+def test_allowed_resampling_values_all_work_with_the_warper(tmp_path):
+    path = write_dem(tmp_path / "flat.tif", np.full(GRID.shape, 50.0))
+    for method in RESAMPLING:
+        depth, _ = read_depth(path, GRID, resampling=method)
+        assert np.nanmax(np.abs(depth - 50.0)) < 1e-3, method
+
+
+def test_truncated_dem_names_the_file(tmp_path):
+    x, _ = centred_xy()
+    path = write_dem(tmp_path / "cut.tif", 50.0 + x * 1e-3)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match=rf"DEM {path}: its values cannot be read \(a truncated"):
+        read_depth(path, GRID)

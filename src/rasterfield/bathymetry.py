@@ -24,7 +24,10 @@ from scipy.ndimage import gaussian_filter
 
 from rasterfield.grid import check_memory
 
-POSITIVE = ("down", "up")
+POSITIVE = ("down", "up")  # allowed values of [bathymetry] positive
+# allowed values of [bathymetry] resampling: the rasterio Resampling methods GDAL's warper takes
+RESAMPLING = ("nearest", "bilinear", "cubic", "cubic_spline", "lanczos", "average", "mode",
+              "max", "min", "med", "q1", "q3", "sum", "rms")
 VARIANTS = ("paper", "physical")
 
 # Source pixels read beyond the grid's footprint, so that resampling kernels near the grid edge
@@ -75,17 +78,17 @@ def read_depth(path, grid, *, positive="down", resampling="bilinear", min_depth=
     FileNotFoundError
         ``path`` does not exist.
     ValueError
-        A bad ``positive`` or ``resampling``, a file GDAL cannot read or without a CRS, or a
+        A bad ``positive`` or ``resampling`` (not in :data:`POSITIVE`, :data:`RESAMPLING`), a
+        file GDAL cannot open or read (truncated) or without a CRS, or a
         DEM that does not cover the grid (the message names the DEM, the grid bounds and the
         uncovered sides).
     """
     if positive not in POSITIVE:
-        raise ValueError(f"positive must be one of {POSITIVE}, got {positive!r}")
-    try:
-        method = Resampling[resampling]
-    except KeyError:
-        raise ValueError(f"resampling {resampling!r} is not a rasterio Resampling method; "
-                         f"choose one of {[m.name for m in Resampling]}") from None
+        raise ValueError(f"[bathymetry] positive = {positive!r}: must be one of {list(POSITIVE)}")
+    if resampling not in RESAMPLING:
+        raise ValueError(f"[bathymetry] resampling = {resampling!r}: must be one of "
+                         f"{list(RESAMPLING)}")
+    method = Resampling[resampling]
     min_depth = _finite("min_depth", min_depth)
     try:
         src = rasterio.open(path)
@@ -101,7 +104,11 @@ def read_depth(path, grid, *, positive="down", resampling="bilinear", min_depth=
         check_memory(window.width * window.height, _READ_BYTES_PER_CELL, f"reading DEM {path}")
         # A masked read honours every way a file marks missing values (nodata value, mask band,
         # alpha); GDAL then sees them as NaN.
-        values = src.read(1, window=window, masked=True).astype(np.float32).filled(np.nan)
+        try:
+            values = src.read(1, window=window, masked=True).astype(np.float32).filled(np.nan)
+        except RasterioIOError as exc:
+            raise ValueError(f"DEM {path}: its values cannot be read (a truncated or corrupt "
+                             f"file?): {exc}") from None
         depth = np.full(grid.shape, np.nan, dtype=np.float32)
         # Built from the window's corner: rasterio's window_transform composes affines with
         # `*`, which affine 3 deprecates, and `@` is missing from older affine releases.

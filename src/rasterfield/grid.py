@@ -7,6 +7,7 @@ value of a cell stands for its centre. Coordinates are in the units of the grid'
 from __future__ import annotations
 
 import math
+import resource
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,9 @@ from rasterio.crs import CRS
 
 class GridError(ValueError):
     """A grid that cannot be built: bad bounds, resolution or CRS."""
+
+
+MAX_CELLS_PER_SIDE = 2**31 - 1  # GDAL raster sizes are C ints
 
 
 @dataclass(frozen=True)
@@ -67,8 +71,17 @@ class Grid:
             raise GridError(f"resolution must be a number, got {resolution!r}")
         if not (math.isfinite(resolution) and resolution > 0):
             raise GridError(f"resolution must be > 0, got {resolution}")
-        nx = max(1, math.ceil((xmax - xmin) / resolution - 1e-9))
-        ny = max(1, math.ceil((ymax - ymin) / resolution - 1e-9))
+        cells = []
+        for axis, span in (("x", xmax - xmin), ("y", ymax - ymin)):
+            n = span / resolution
+            # GDAL and numpy index a raster side with a C int: refuse before ceil() overflows
+            if not (math.isfinite(span) and n < MAX_CELLS_PER_SIDE):
+                raise GridError(
+                    f"bounds {list(bounds)!r} with resolution {resolution:g} give "
+                    f"{n:.3g} cells along {axis} (at most {MAX_CELLS_PER_SIDE:,}); "
+                    "use a coarser resolution or smaller bounds")
+            cells.append(max(1, math.ceil(n - 1e-9)))
+        nx, ny = cells
         return cls(xmin, ymax, resolution, (ny, nx), projected_crs(crs))
 
     @property
@@ -143,25 +156,55 @@ def projected_crs(crs) -> CRS:
 def check_memory(n_cells: int, bytes_per_cell: float, what: str, available: int | None = None):
     """Refuse, before allocating, work whose estimated peak memory exceeds what is available.
 
-    ``available`` defaults to the machine's available memory (psutil-free: /proc/meminfo).
+    ``available`` defaults to :func:`available_memory`: the machine's available memory or, when
+    smaller, what the process's address-space limit (``ulimit -v``) still allows.
     """
     need = n_cells * bytes_per_cell
+    source = "is available"
     if available is None:
-        available = available_memory()
+        available, source = _available()
     if available is not None and need > available:
         raise GridError(
             f"{what}: {n_cells:,} cells need about {need / 2**30:.1f} GiB "
-            f"({bytes_per_cell:.0f} B/cell) but only {available / 2**30:.1f} GiB is available; "
+            f"({bytes_per_cell:.0f} B/cell) but only {available / 2**30:.1f} GiB {source}; "
             "use a coarser resolution or smaller bounds")
     return need
 
 
 def available_memory() -> int | None:
-    """Available memory in bytes from /proc/meminfo, or None where it cannot be read."""
+    """Bytes this process can still allocate: the smaller of MemAvailable (/proc/meminfo) and
+    the room left under RLIMIT_AS (``ulimit -v``) above the current address-space size; None
+    where neither can be read."""
+    return _available()[0]
+
+
+def _available() -> tuple[int | None, str]:
+    """(bytes, the phrase naming the limit that gives them) for :func:`check_memory`."""
+    found = []
     try:
         with open("/proc/meminfo") as f:
             for line in f:
                 if line.startswith("MemAvailable:"):
+                    found.append((int(line.split()[1]) * 1024, "is available"))
+    except OSError:
+        pass
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft != resource.RLIM_INFINITY:
+        used = _address_space()
+        if used is not None:
+            found.append((max(0, soft - used),
+                          f"is left under the address-space limit (ulimit -v {soft // 1024})"))
+    if not found:
+        return None, "is available"
+    return min(found)
+
+
+def _address_space() -> int | None:
+    """Current virtual memory size of this process (VmSize, bytes), or None."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmSize:"):
                     return int(line.split()[1]) * 1024
     except OSError:
         pass
