@@ -261,8 +261,8 @@ def test_missing_file_names_path(tmp_path):
 
 @pytest.mark.parametrize("kwargs, word", [
     ({"positive": "upward"}, r"\[bathymetry\] positive = 'upward': must be one of \['down', 'up'\]"),
-    ({"resampling": "bicubic"}, r"\[bathymetry\] resampling = 'bicubic': must be one of "
-                                r"\['nearest', 'bilinear', 'cubic'"),
+    ({"resampling": "bicubic"}, (r"\[bathymetry\] resampling = 'bicubic': must be one of "
+                                 r"\['nearest', 'bilinear', 'cubic'")),
     ({"resampling": "gauss"}, r"resampling = 'gauss': must be one of"),
                                           ({"min_depth": "shallow"}, "min_depth")])
 def test_bad_options_are_named(tmp_path, kwargs, word):

@@ -52,7 +52,8 @@ def test_memory_check_honours_the_address_space_limit_before_allocating():
             sys.exit(0)
         sys.exit(1)
     """)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=False)
     assert out.returncode == 0, out.stderr
     assert "build: 1,073,741,824 cells need about 1.0 GiB" in out.stdout
     assert "is left under the address-space limit (ulimit -v" in out.stdout

@@ -266,7 +266,7 @@ def test_exception_in_the_block_changes_nothing(out):
     with pytest.raises(ZeroDivisionError):
         with writing(out, owns) as stage:
             stage_version(stage, "B")
-            1 / 0
+            raise ZeroDivisionError("the build failed")
     assert tree(out) == expected("A") and stale(out) == []
 
 

@@ -16,6 +16,7 @@ import pyogrio
 import shapely
 from pyproj import CRS as ProjCRS
 from pyproj import Transformer
+from pyproj.exceptions import CRSError
 
 log = logging.getLogger(__name__)
 
@@ -188,7 +189,7 @@ def _source_crs(path: Path, info: dict, crs):
     if crs is not None:
         try:
             given = ProjCRS.from_user_input(crs)
-        except Exception as exc:
+        except CRSError as exc:
             raise CoastlineError(f"{path}: [coastlines] crs = {crs!r} is not a CRS: {exc}") \
                 from None
         if declared is not None and ProjCRS.from_user_input(declared) != given:
