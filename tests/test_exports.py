@@ -3,6 +3,7 @@ written here from the ADCIRC fort.14 and SMS 2dm specifications."""
 
 from __future__ import annotations
 
+import itertools
 import os
 
 import gmsh
@@ -155,7 +156,7 @@ def string_edges(strings, coords):
     """Undirected edges of consecutive nodes of each string, in coordinates."""
     return [{frozenset((coordinate_key(np.array(coords[a][:2])),
                        coordinate_key(np.array(coords[b][:2]))))
-             for a, b in zip(s[:-1], s[1:])} for s in strings]
+             for a, b in itertools.pairwise(s)} for s in strings]
 
 
 def mesh_on_left(strings, coords, triangles):
@@ -165,7 +166,7 @@ def mesh_on_left(strings, coords, triangles):
         for k in range(3):
             third[frozenset((t[k], t[(k + 1) % 3]))] = t[(k + 2) % 3]
     for s in strings:
-        for a, b in zip(s[:-1], s[1:]):
+        for a, b in itertools.pairwise(s):
             c = third[frozenset((a, b))]
             (ax, ay), (bx, by), (cx, cy) = coords[a][:2], coords[b][:2], coords[c][:2]
             if (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) <= 0:

@@ -50,7 +50,7 @@ def archipelago(lon0=23.5, lat0=38.0, scale=1.0):
 def uncommented(path: Path, out: Path) -> Path:
     """The config with every commented-out key switched on."""
     text = path.read_text().splitlines()
-    out.write_text("\n".join(ln[2:] if ln.startswith("# ") else ln for ln in text) + "\n")
+    out.write_text("\n".join(ln.removeprefix("# ") for ln in text) + "\n")
     return out
 
 

@@ -10,6 +10,7 @@ comment explains the key on its line.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -104,92 +105,106 @@ def write_starter_config(coast_path, out_path, resolution=None, *, force=False,
     except ValueError:  # another drive (Windows): no relative path exists
         rel = str(coast_path.resolve())
 
-    lines = ["[grid]  # the raster on which the size field is computed"]
+    on, off = _line, functools.partial(_line, off=True)
+    lines = [on("[grid]", "the raster on which the size field is computed")]
     if stereographic:
         lines += [
-            'crs = "stereographic"  # a stereographic projection of the sphere centred on the '
-            f"box: the coastlines span {lon_max - lon_min:.1f} deg of longitude and reach "
-            f"{max(abs(lat_min), abs(lat_max)):.1f} deg of latitude, too much for one UTM zone",
-            f"lonlat_bounds = {_toml(box)}  # lon/lat box (deg) of the coastlines; the grid "
-            "covers its projected envelope",
+            on('crs = "stereographic"',
+               "a stereographic projection of the sphere centred on the box: the coastlines "
+               f"span {lon_max - lon_min:.1f} deg of longitude and reach "
+               f"{max(abs(lat_min), abs(lat_max)):.1f} deg of latitude, too much for one UTM "
+               "zone"),
+            on(f"lonlat_bounds = {_toml(box)}",
+               "lon/lat box (deg) of the coastlines; the grid covers its projected envelope"),
         ]
     else:
         lines += [
-            f'crs = "EPSG:{crs.to_epsg()}"  # {crs.name}: the UTM zone of the coastlines\' '
-            f"centre ({lon0:.2f} E, {lat0:.2f} N); lengths in metres",
-            f"bounds = {_toml(bounds)}  # xmin, ymin, xmax, ymax (m): the extent of the "
-            "coastlines, in whole cells",
+            on(f'crs = "EPSG:{crs.to_epsg()}"',
+               f"{crs.name}: the UTM zone of the coastlines' centre ({lon0:.2f} E, "
+               f"{lat0:.2f} N); lengths in metres"),
+            on(f"bounds = {_toml(bounds)}",
+               "xmin, ymin, xmax, ymax (m): the extent of the coastlines, in whole cells"),
         ]
     lines += [
-        f"resolution = {_toml(res)}  # cell size (m): about {nx} x {ny} cells; halving it "
-        "quadruples time and memory (about 40 B per cell)",
-        "# halo = 10000.0  # how far outside the bounds coastlines count (m); default: the "
-        "largest cut-off of the fields",
+        on(f"resolution = {_toml(res)}",
+           f"cell size (m): about {nx} x {ny} cells; halving it quadruples time and memory "
+           "(about 40 B per cell)"),
+        off("halo = 10000.0",
+            "how far outside the bounds coastlines count (m); default: the largest cut-off of "
+            "the fields"),
         "",
-        "[coastlines]  # the vector file: each feature is one coastline",
-        f"path = {_toml(rel)}  # relative to this config file"
-        + ("" if id_field else "; no attribute has unique text values, so the coastlines' ids "
-           "are their feature positions 0, 1, ..."),
+        on("[coastlines]", "the vector file: each feature is one coastline"),
+        on(f"path = {_toml(rel)}",
+           "relative to this config file" + ("" if id_field else
+                                             "; no attribute has unique text values, so the "
+                                             "coastlines' ids are their feature positions "
+                                             "0, 1, ...")),
     ]
     if id_field is not None:
-        lines.append(f"id = {_toml(id_field)}  # attribute naming each coastline (unique); the "
-                     "sets below use its values")
+        lines.append(on(f"id = {_toml(id_field)}",
+                        "attribute naming each coastline (unique); the sets below use its "
+                        "values"))
     if layer is not None:
-        lines.append(f"layer = {_toml(layer)}  # the layer of the file to read")
+        lines.append(on(f"layer = {_toml(layer)}", "the layer of the file to read"))
     lines += [
         "",
-        "[[fields]]  # proximity: the size grows with the distance to the nearest coastline "
-        "(Eq. 8)",
-        'name = "coast"  # names its outputs fields/coast.tif and criteria/coast.tif',
-        'criterion = "proximity"  # f = distance to the nearest coastline (m)',
-        "f_min = 0.0  # ramp (Eq. 4-5): where f <= f_min the size is size_min ...",
-        f"f_max = {_toml(f_max)}  # ... where f >= f_max it is size_max, linear between (m)",
-        f"size_min = {_toml(size_min)}  # mesh size at the coast (m)",
-        f"size_max = {_toml(size_max)}  # mesh size far from the coast (m)",
+        on("[[fields]]",
+           "proximity: the size grows with the distance to the nearest coastline (Eq. 8)"),
+        on('name = "coast"', "names its outputs fields/coast.tif and criteria/coast.tif"),
+        on('criterion = "proximity"', "f = distance to the nearest coastline (m)"),
+        on("f_min = 0.0", "ramp (Eq. 4-5): where f <= f_min the size is size_min ..."),
+        on(f"f_max = {_toml(f_max)}", "... where f >= f_max it is size_max, linear between (m)"),
+        on(f"size_min = {_toml(size_min)}", "mesh size at the coast (m)"),
+        on(f"size_max = {_toml(size_max)}", "mesh size far from the coast (m)"),
         "",
-        "[size]  # the final size field: the minimum over the fields",
-        f"# floor = {_toml(nice_number(res / 10))}  # smallest size handed to gmsh (m); "
-        "default: resolution / 10",
-        "# gradation = 0.2  # limit |grad size| to 0.2, so sizes never jump (off by default)",
+        on("[size]", "the final size field: the minimum over the fields"),
+        off(f"floor = {_toml(nice_number(res / 10))}",
+            "smallest size handed to gmsh (m); default: resolution / 10"),
+        off("gradation = 0.2", "limit |grad size| to 0.2, so sizes never jump (off by default)"),
     ]
     if len(ranked) >= 2:
-        port, starboard = ranked[0], ranked[1]
         lines += [
             "",
-            "# [sets.port]  # strait example: one side of a strait, here the largest coastline",
-            f"# ids = {_toml([port])}  # coastline ids (values of the id attribute)",
-            "# [sets.starboard]  # the other side, the second largest coastline; must not share "
-            "a coastline with port (Eq. 11)",
-            f"# ids = {_toml([starboard])}  # coastline ids of the other side",
-            "# [[fields]]  # strait: width w = d_port + d_starboard, f = w / n (Eq. 12-13)",
-            '# name = "strait"  # names its outputs fields/strait.tif and criteria/strait.tif',
-            '# criterion = "strait"  # the two-set strait width',
-            '# port = "port"  # the set on one side',
-            '# starboard = "starboard"  # the set on the other side',
-            "# n = 10  # elements across the strait",
-            "# f_min = 0.0  # ramp: where w / n <= f_min the size is size_min ...",
-            f"# f_max = {_toml(strait_max)}  # ... where w / n >= f_max it is size_max; beyond "
-            f"w = n f_max = {_toml(10 * strait_max)} m the field is off (Eq. 19)",
-            "# size_min = 0.0  # smallest size in the strait (m; the [size] floor applies)",
-            f"# size_max = {_toml(strait_max)}  # largest size the strait field asks for (m)",
+            off("[sets.port]", "strait example: one side of a strait, here the largest coastline"),
+            off(f"ids = {_toml(ranked[:1])}", "coastline ids (values of the id attribute)"),
+            off("[sets.starboard]",
+                "the other side, the second largest coastline; must not share a coastline "
+                "with port (Eq. 11)"),
+            off(f"ids = {_toml(ranked[1:2])}", "coastline ids of the other side"),
+            off("[[fields]]", "strait: width w = d_port + d_starboard, f = w / n (Eq. 12-13)"),
+            off('name = "strait"', "names its outputs fields/strait.tif and criteria/strait.tif"),
+            off('criterion = "strait"', "the two-set strait width"),
+            off('port = "port"', "the set on one side"),
+            off('starboard = "starboard"', "the set on the other side"),
+            off("n = 10", "elements across the strait"),
+            off("f_min = 0.0", "ramp: where w / n <= f_min the size is size_min ..."),
+            off(f"f_max = {_toml(strait_max)}",
+                f"... where w / n >= f_max it is size_max; beyond w = n f_max = "
+                f"{_toml(10 * strait_max)} m the field is off (Eq. 19)"),
+            off("size_min = 0.0", "smallest size in the strait (m; the [size] floor applies)"),
+            off(f"size_max = {_toml(strait_max)}", "largest size the strait field asks for (m)"),
         ]
     group = ranked[2:10] if len(ranked) >= 4 else ranked[:8]
     if len(group) >= 2:
         lines += [
             "",
-            "# [sets.islands]  # group example: the next largest coastlines as a local island "
-            "group (or within = [xmin, ymin, xmax, ymax] for every coastline in a box)",
-            f"# ids = {_toml(group)}  # coastline ids of the group",
-            "# [[fields]]  # group: w = d1 + d2, the nearest and the nearest different coastline "
-            "of the group, f = w / n (Eq. 18)",
-            '# name = "islands"  # names its outputs fields/islands.tif and criteria/islands.tif',
-            '# criterion = "group"  # the local island group criterion',
-            '# set = "islands"  # the set of the group',
-            "# n = 5  # elements across the gaps between coastlines of the group",
-            "# f_min = 0.0  # ramp: where w / n <= f_min the size is size_min ...",
-            f"# f_max = {_toml(strait_max)}  # ... where w / n >= f_max it is size_max",
-            "# size_min = 0.0  # smallest size between the islands (m; the [size] floor applies)",
-            f"# size_max = {_toml(strait_max)}  # largest size the group field asks for (m)",
+            off("[sets.islands]",
+                "group example: the next largest coastlines as a local island group (or "
+                "within = [xmin, ymin, xmax, ymax] for every coastline in a box)"),
+            off(f"ids = {_toml(group)}", "coastline ids of the group"),
+            off("[[fields]]",
+                "group: w = d1 + d2, the nearest and the nearest different coastline of the "
+                "group, f = w / n (Eq. 18)"),
+            off('name = "islands"',
+                "names its outputs fields/islands.tif and criteria/islands.tif"),
+            off('criterion = "group"', "the local island group criterion"),
+            off('set = "islands"', "the set of the group"),
+            off("n = 5", "elements across the gaps between coastlines of the group"),
+            off("f_min = 0.0", "ramp: where w / n <= f_min the size is size_min ..."),
+            off(f"f_max = {_toml(strait_max)}", "... where w / n >= f_max it is size_max"),
+            off("size_min = 0.0",
+                "smallest size between the islands (m; the [size] floor applies)"),
+            off(f"size_max = {_toml(strait_max)}", "largest size the group field asks for (m)"),
         ]
     with atomic_path(out_path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
@@ -240,6 +255,12 @@ def _largest_first(coast) -> list[str]:
     length = shapely.length(coast.lines)
     order = np.lexsort((-length, -area))
     return [coast.ids[k] for k in order]
+
+
+def _line(key: str, comment: str, off: bool = False) -> str:
+    """One config line: a key (or table header) and the comment explaining it; ``off``
+    comments the key out."""
+    return f"{'# ' if off else ''}{key}  # {comment}"
 
 
 def _toml(v) -> str:

@@ -133,7 +133,7 @@ def prepare_mesh(xy, triangles, boundary_edges, boundary_group) -> ExportMesh:
     free_key, free = key[count == 1], directed[first[count == 1]]
 
     given = np.sort(edges, axis=1)
-    gkey, ginv, gcount = np.unique(given, axis=0, return_inverse=True, return_counts=True)
+    gkey, gcount = np.unique(given, axis=0, return_counts=True)
     if (gcount > 1).any():
         raise ValueError(f"boundary edge {gkey[gcount > 1][0].tolist()} is given more than once")
     pos = _rows_in(given, free_key)
@@ -216,25 +216,16 @@ def boundary_pieces(mesh: ExportMesh) -> list[BoundaryPiece]:
         # a node where a piece must end: its group's edges do not simply pass through it
         split = (n_out != 1) | (n_in != 1)
         order = np.argsort(e[:, 0], kind="stable")
-        starts = np.searchsorted(e[order, 0], np.arange(len(xy) + 1))
+        # the first edge leaving each node: the only one, away from split nodes
+        leaving = order[np.minimum(np.searchsorted(e[order, 0], np.arange(len(xy))),
+                                   len(e) - 1)]
         visited = np.zeros(len(e), bool)
-
-        def walk(k):
-            nodes = [e[k, 0]]
-            while True:
-                visited[k] = True
-                v = e[k, 1]
-                nodes.append(v)
-                if split[v] or v == nodes[0]:
-                    return np.array(nodes, np.int64)
-                k = order[starts[v]]
-
         for k in order:
             if split[e[k, 0]] and not visited[k]:
-                pieces.append((g, walk(k)))
+                pieces.append((g, _walk(e, k, split, leaving, visited)))
         for k in order:
             if not visited[k]:
-                pieces.append((g, walk(k)))
+                pieces.append((g, _walk(e, k, split, leaving, visited)))
 
     # chain the pieces into rings: each piece ends where the next one starts
     by_start = {}
@@ -292,6 +283,19 @@ def lonlat(xy, crs) -> np.ndarray:
     t = Transformer.from_crs(CRS.from_user_input(crs), CRS.from_epsg(4326), always_xy=True)
     lon, lat = t.transform(xy[:, 0], xy[:, 1])
     return np.column_stack([lon, lat])
+
+
+def _walk(e, k, split, leaving, visited) -> np.ndarray:
+    """Nodes along directed edges ``e`` from edge ``k`` to the next split node (or back to the
+    start, for a ring); marks the edges walked in ``visited``."""
+    nodes = [e[k, 0]]
+    while True:
+        visited[k] = True
+        v = e[k, 1]
+        nodes.append(v)
+        if split[v] or v == nodes[0]:
+            return np.array(nodes, np.int64)
+        k = leaving[v]
 
 
 def _twice_area(p: np.ndarray) -> float:
