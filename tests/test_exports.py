@@ -394,3 +394,23 @@ def test_fort14_basin_enclosed_by_coast_is_one_closed_mainland_ring_and_the_hole
     assert (k0, k1) == (0, 1)
     assert outer[0] == outer[-1] and len(outer) == 13       # 12 edges around the square
     assert hole[0] == hole[-1] and len(hole) == 5           # 4 edges around the island
+
+
+def test_depth_at_nodes_is_bilinear_in_the_sea_and_the_nearest_wet_cell_on_land():
+    from rasterfield.grid import Grid
+    from rasterfield.io.exports import depth_at_nodes
+
+    grid = Grid(0.0, 1000.0, 100.0, (10, 10), CRS)
+    x, y = np.meshgrid(grid.x, grid.y)
+    depth = 2.0 + 0.01 * x + 0.02 * y
+    depth[:, :4] = np.nan                                   # dry western columns
+    rng = np.random.default_rng(3)
+    sea = np.column_stack([rng.uniform(450, 950, 50), rng.uniform(50, 950, 50)])
+    np.testing.assert_allclose(depth_at_nodes(depth, grid, sea),
+                               2.0 + 0.01 * sea[:, 0] + 0.02 * sea[:, 1], rtol=1e-12)
+    # on dry cell centres: the value of the nearest wet cell centre, by brute force
+    land = np.column_stack([x[:, :4].ravel(), y[:, :4].ravel()])
+    wet = np.column_stack([x[:, 4:].ravel(), y[:, 4:].ravel()])
+    nearest = np.argmin(((land[:, None] - wet[None]) ** 2).sum(-1), axis=1)
+    np.testing.assert_allclose(depth_at_nodes(depth, grid, land),
+                               depth[:, 4:].ravel()[nearest], rtol=1e-12)

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from rasterfield.io.boundary import label_boundary, lonlat
 
 FILES = {"ugrid": "mesh.nc", "fort14": "fort.14", "2dm": "mesh.2dm"}
@@ -74,3 +76,42 @@ def write_exports(out_dir, formats, xy, triangles, coast_edges, crs, *, depth=No
             raise ValueError(f"unknown export format {f!r}; choose any of {', '.join(FILES)}")
         written[f] = {"path": str(path), **counts}
     return written
+
+
+def depth_at_nodes(depth, grid, xy) -> np.ndarray:
+    """Depth at mesh nodes from a depth grid, for the exports.
+
+    Coast nodes sit where wet and dry cells meet, and :func:`rasterfield.bathymetry.read_depth`
+    leaves dry and nodata cells NaN: each of those first takes the depth of its nearest wet
+    cell, so every node gets a finite depth, then the grid is sampled bilinearly between cell
+    centres (constant beyond the outer ones), as the size field is.
+
+    Parameters
+    ----------
+    depth : ndarray of float, shape ``grid.shape``
+        Depth (m, positive down), NaN where dry or unknown.
+    grid : rasterfield.grid.Grid
+    xy : array_like of float, shape (n, 2)
+        Node coordinates (grid CRS).
+
+    Returns
+    -------
+    ndarray of float64, shape (n,)
+
+    Raises
+    ------
+    ValueError
+        If no cell of ``depth`` is wet.
+    """
+    from rasterfield.distance import nearest_point
+    from rasterfield.geometry import sample_size
+
+    depth = np.asarray(depth)
+    wet = np.isfinite(depth)
+    if not wet.any():
+        raise ValueError("the depth grid has no wet cell: no depth to give the mesh nodes")
+    if not wet.all():
+        _, nearest = nearest_point(wet, grid)
+        depth = depth.ravel()[nearest].reshape(depth.shape)
+    xy = np.asarray(xy, dtype=np.float64)
+    return sample_size(depth, grid, xy[:, 0], xy[:, 1])
