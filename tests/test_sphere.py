@@ -32,7 +32,8 @@ def test_stereographic_scale_factor_matches_proj():
 
 
 def test_requested_size_is_true_on_the_sphere_at_the_domain_edge(tmp_path):
-    write_coast(tmp_path / "coast.gpkg", [shapely.LineString([(0, 10), (50, 10)])], ["far"],
+    # a coastline in the middle: the constant ramp makes the size the same everywhere
+    write_coast(tmp_path / "coast.gpkg", [shapely.LineString([(24, 39), (26, 41)])], ["mid"],
                 crs="EPSG:4326")
     grid = {"crs": "stereographic", "lonlat_bounds": [5.0, 20.0, 45.0, 60.0],
             "resolution": 20000.0}

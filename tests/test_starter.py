@@ -15,7 +15,7 @@ import shapely
 from pyproj import Transformer
 
 import rasterfield
-from rasterfield.build import build
+from rasterfield.pipeline import build
 from rasterfield.config import load_config
 from rasterfield.starter import write_starter_config
 

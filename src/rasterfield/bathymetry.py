@@ -10,6 +10,7 @@ other criterion; NaN means "no constraint" and ``inf`` saturates the ramp at ``s
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 
@@ -24,6 +25,8 @@ from scipy.ndimage import gaussian_filter
 
 from rasterfield.grid import check_memory
 
+log = logging.getLogger(__name__)
+
 POSITIVE = ("down", "up")  # allowed values of [bathymetry] positive
 # allowed values of [bathymetry] resampling: the rasterio Resampling methods GDAL's warper takes
 RESAMPLING = ("nearest", "bilinear", "cubic", "cubic_spline", "lanczos", "average", "mode",
@@ -37,6 +40,22 @@ _KERNEL_HALO = 3
 # Peak bytes per source cell while reading: the band in its file dtype (up to 8 B), its mask
 # (1 B) and the float32 copy handed to GDAL (4 B).
 _READ_BYTES_PER_CELL = 13
+
+
+def depth_of(config, grid):
+    """The DEM of a config's ``[bathymetry]`` on ``grid``: ``(depth, report)`` as
+    :func:`read_depth` gives them, logged."""
+    b = config.bathymetry
+    depth, report = read_depth(b["path"], grid, positive=b.get("positive", "down"),
+                               resampling=b.get("resampling", "bilinear"),
+                               min_depth=b.get("dry_depth", 0.0))
+    log.info("depth from %s: %d wet, %d dry, %d nodata cells (dry and nodata: no constraint)",
+             b["path"], report["wet"], report["dry"], report["nodata"])
+    if not report["wet"]:
+        report["warning"] = (f"{b['path']}: no wet cell on the grid (all dry or nodata): its "
+                             "bathymetry fields constrain nothing; check [bathymetry] positive")
+        log.warning("%s", report["warning"])
+    return depth, report
 
 
 def read_depth(path, grid, *, positive="down", resampling="bilinear", min_depth=0.0):

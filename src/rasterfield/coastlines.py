@@ -163,7 +163,9 @@ def outside_message(coast: Coastlines, bounds, crs, what: str = "") -> str:
 def _crs_name(crs) -> str:
     parsed = ProjCRS.from_user_input(crs)
     epsg = parsed.to_epsg()
-    return f"EPSG:{epsg}" if epsg else parsed.name
+    if epsg:
+        return f"EPSG:{epsg}"
+    return parsed.name if parsed.name != "unknown" else parsed.to_proj4()
 
 
 def _declared_crs(path: Path, info: dict):

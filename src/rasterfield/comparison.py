@@ -33,7 +33,6 @@ import json
 import math
 import time
 from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 
@@ -42,9 +41,9 @@ from rasterfield.config import as_config
 from rasterfield.exact import ExactField
 from rasterfield.grid import bilinear, scale_factor
 from rasterfield.inputs import prepare
-from rasterfield.io._atomic import atomic_path
 from rasterfield.pipeline import size_grid
 from rasterfield.sizefield import final_size
+from rasterfield.transaction import writing
 
 DEFAULT_POINTS = 100_000
 DISTANCE_BOUND_PX = 0.5 * math.sqrt(2)  # half a cell diagonal
@@ -183,10 +182,10 @@ def run_compare(config, out_dir, points: int | None = None, grid_step: int | Non
         "microseconds_per_point": {"raster": 1e6 * seconds["raster"] / len(pts),
                                    "exact": 1e6 * seconds["exact"] / len(pts)},
     }
-    out_dir = Path(out_dir)
-    plot_compare(out_dir / layout.COMPARE_PNG, pts, errors_px, grid, inputs.coastlines, lattice)
-    with atomic_path(out_dir / layout.COMPARE_JSON) as tmp:
-        tmp.write_text(json.dumps(report, indent=2))
+    with writing(out_dir, owns=lambda rel: rel in layout.COMPARE_FILES) as stage:
+        plot_compare(stage / layout.COMPARE_PNG, pts, errors_px, grid, inputs.coastlines,
+                     lattice)
+        (stage / layout.COMPARE_JSON).write_text(json.dumps(report, indent=2))
     return report
 
 

@@ -228,8 +228,8 @@ class ExactField:
         self._indexes = {}
         self._plans = {}
         for fc in fields:
-            criteria.of(fc).validate(fc, sets, coastlines.ids)
             plan = criteria.of(fc).exact_plan(fc, self)
+            criteria.of(fc).validate(fc, sets, coastlines.ids)
             if plan is not None:
                 self._plans[fc.name] = plan
         self.fields = tuple(f for f in fields if f.name in self._plans)

@@ -121,7 +121,7 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
     algorithm : {"frontal", "delaunay"}
     files : Path
         Folder holding ``size.pos`` and ``size.structured``.
-    timings : rasterfield.build.Timings, optional
+    timings : rasterfield.timing.Timings, optional
         Receives the wall time (s) of "load background", "1D", "2D" and "write".
     exact : ExactSizer, optional
         The exact evaluator, for ``background="exact"``.

@@ -17,7 +17,8 @@ import numpy as np
 import shapely
 
 from rasterfield import criteria
-from rasterfield.coastlines import Coastlines, read_coastlines, read_gshhs_coastlines
+from rasterfield.coastlines import (Coastlines, outside_message, read_coastlines,
+                                    read_gshhs_coastlines)
 from rasterfield.config import Config, ConfigError
 from rasterfield.grid import Grid, check_memory, scale_factor, stereographic_crs
 from rasterfield.timing import Timings
@@ -132,6 +133,9 @@ def _drop_outside(coast, sets, work, config):
     box = shapely.box(*work.bounds)
     reach = np.flatnonzero(shapely.intersects(coast.lines, box)
                            | shapely.intersects(coast.land, box))
+    if not reach.size:
+        # every coastline field would be a constant: refuse rather than build it
+        raise ConfigError(f"{config.path}: " + outside_message(coast, work.bounds, work.crs))
     skipped = dict(coast.skipped)
     n_out = len(coast) - reach.size
     if n_out:
@@ -144,6 +148,7 @@ def _drop_outside(coast, sets, work, config):
     for name, pos in sets.items():
         kept[name] = new_pos[pos][new_pos[pos] >= 0]
         if not kept[name].size:
-            raise ConfigError(f"{config.path}: [sets.{name}]: all of its {pos.size} "
-                              "coastline(s) lie outside the grid and its halo")
+            raise ConfigError(f"{config.path}: " + outside_message(
+                coast.subset(pos), work.bounds, work.crs,
+                f"[sets.{name}]: all of its {pos.size} coastline(s)"))
     return coast.subset(reach), kept, skipped

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import time
 from pathlib import Path
 
@@ -14,7 +15,6 @@ from rasterfield.config import Config, as_config
 from rasterfield.geometry import sea_geometry
 from rasterfield.gmsh_driver import ALGORITHMS, ExactSizer, mesh_sea
 from rasterfield.inputs import prepare
-from rasterfield.io._atomic import atomic_path
 from rasterfield.io.geotiff import read_geotiff
 from rasterfield.mesh_report import (MeshError, elements_across, quality,
                                      size_conformity)
@@ -27,7 +27,7 @@ MESH_BACKGROUNDS = ("pos", "structured", "exact")
 
 
 def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = None,
-             window=None) -> dict:
+             window=None, export=()) -> dict:
     """Mesh the sea of a config: reuse or compute its build, mesh it, report.
 
     Parameters
@@ -35,26 +35,33 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
     config : str, Path, dict or Config
         The config (see :func:`rasterfield.config.as_config`).
     out_dir : str or Path
-        Output folder. A build of the same config (``build.json`` with the same fingerprint) is
-        reused; otherwise :func:`rasterfield.build.build` runs first. The mesh files of an
-        earlier run are removed first, so after a failure the folder holds no mesh at all.
+        Output folder. A build of the same config (same fingerprint, every file it needs present
+        and matching the build's manifest) is reused; otherwise the build is computed first and
+        committed together with the mesh. Everything is committed as one step
+        (:func:`rasterfield.transaction.writing`): after a failure the folder holds what it held
+        before.
     background : {"pos", "structured", "exact"}
-        Size field handed to gmsh (see the module docstring).
+        Size field handed to gmsh (see :mod:`rasterfield.gmsh_driver`).
     algorithm : {"frontal", "delaunay"}, optional
         gmsh 2D algorithm 6 or 5; default ``[mesh] algorithm`` of the config.
     window : (xmin, ymin, xmax, ymax), optional
-        Zoom of ``mesh.png`` (CRS units).
+        Zoom of ``mesh.png`` (grid CRS units); must overlap the mesh domain.
+    export : sequence of {"ugrid", "fort14", "2dm"}
+        Model formats to write beside ``mesh.msh`` (:mod:`rasterfield.io.exports`).
 
     Returns
     -------
     dict
-        The report written to ``mesh.json`` (see :func:`format_report`).
+        The report written to ``mesh.json`` (see :func:`rasterfield.mesh_report.format_report`).
 
     Raises
     ------
-    MeshError, rasterfield.geometry.GeometryError, ConfigError, GridError
-        With nothing written to ``mesh.msh``.
+    MeshError, rasterfield.geometry.GeometryError, ConfigError, GridError, FolderBusy
+        With nothing changed in ``out_dir``.
     """
+    from rasterfield import transaction
+    from rasterfield.io.exports import parse_formats
+
     t_start = time.perf_counter()
     config = as_config(config)
     algorithm = algorithm or config.mesh.algorithm
@@ -63,18 +70,35 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
     if background not in MESH_BACKGROUNDS:
         raise MeshError(f"background must be one of {list(MESH_BACKGROUNDS)}, got "
                         f"{background!r}")
+    export = parse_formats(",".join(export)) if export else []
+    window = _check_window(window, config)
     out_dir = Path(out_dir)
-    # the folder then holds the mesh of this run or none: never an older one beside a new build
-    for name in layout.MESH_FILES:
-        (out_dir / name).unlink(missing_ok=True)
-    timings = Timings()
-    with timings.stage("size grid"):
-        reused = _reusable(out_dir, config)
-        if not reused:
-            from rasterfield.pipeline import build
+    owns = [layout.is_mesh_output]  # becomes the build's when this run builds first
+    with transaction.writing(out_dir, owns=lambda rel: owns[0](rel)) as stage:
+        timings = Timings()
+        with timings.stage("size grid"):
+            reused, why = reusable(out_dir, config)
+            src = out_dir
+            if not reused:
+                from rasterfield.pipeline import write_build
 
-            build(config, out_dir)
-    size, grid = read_geotiff(out_dir / layout.SIZE_TIF)
+                log.info("building first: %s", why)
+                write_build(config, stage)
+                src, owns[0] = stage, layout.is_build_output
+        report = _mesh(config, src, stage, background, algorithm, window, export, timings)
+        report["build_reused"] = reused
+        if not reused:
+            report["build_reason"] = why
+        report["total_s"] = time.perf_counter() - t_start
+        report["peak_memory_bytes"] = peak_memory()
+        (stage / layout.MESH_JSON).write_text(json.dumps(report, indent=2, default=float))
+    return report
+
+
+def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
+          timings) -> dict:
+    """Mesh from the build in ``src``, writing the mesh files into ``stage``."""
+    size, grid = read_geotiff(src / layout.SIZE_TIF)
     with timings.stage("geometry"):
         inputs = prepare(config)
         geometry = sea_geometry(inputs.coastlines, size, grid, config.mesh.bounds,
@@ -89,25 +113,24 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
 
         with timings.stage("exact field"):
             sizer = ExactSizer(ExactField.from_inputs(inputs))
-    mesh = mesh_sea(geometry, size, grid, out_dir / layout.MESH_MSH, background=background,
-                    algorithm=algorithm, files=out_dir, timings=timings, exact=sizer)
+    mesh = mesh_sea(geometry, size, grid, stage / layout.MESH_MSH, background=background,
+                    algorithm=algorithm, files=src, timings=timings, exact=sizer)
     with timings.stage("report"):
         def read_criterion(name):
-            return read_geotiff(out_dir / layout.criterion_tif(name))
+            return read_geotiff(src / layout.criterion_tif(name))
 
         edges = mesh.edges()
         report = {
             "config": str(config.path),
             "fingerprint": config.fingerprint(),
-            "build_reused": reused,
             "background": background,
             "algorithm": algorithm,
             "nodes": int(len(mesh.xy)),
             "triangles": int(len(mesh.triangles)),
             "quality_gamma": quality(mesh.quality),
             "size_conformity": size_conformity(mesh.xy, edges, size, grid),
-            "elements_across": elements_across(config, inputs, read_criterion, geometry, mesh, edges,
-                                               size, grid),
+            "elements_across": elements_across(config, inputs, read_criterion, geometry, mesh,
+                                               edges, size, grid),
             "geometry": geometry.summary(),
             "boundary_refinement": mesh.refinement,
             "gmsh_warnings": mesh.warnings[:20],
@@ -119,22 +142,66 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
                if sizer else {}),
             "size_grid": grid.to_dict(),
         }
+    if export:
+        from rasterfield.io.exports import depth_at_nodes, write_exports
+
+        with timings.stage("exports"):
+            depth = None
+            if config.bathymetry:
+                from rasterfield.bathymetry import depth_of
+
+                depth = depth_at_nodes(depth_of(config, grid)[0], grid, mesh.xy)
+            report["exports"] = write_exports(stage, export, mesh.xy, mesh.triangles,
+                                              mesh.boundary, grid.crs, depth=depth,
+                                              title=f"rasterfield mesh of {config.path.name}")
     with timings.stage("figure"):
         from rasterfield.plot import plot_mesh
-        plot_mesh(out_dir / layout.MESH_PNG, mesh.xy, mesh.triangles, grid.crs, geometry, window)
+        plot_mesh(stage / layout.MESH_PNG, mesh.xy, mesh.triangles, grid.crs, geometry, window)
     report["timings_s"] = timings.stages
-    report["total_s"] = time.perf_counter() - t_start
-    report["peak_memory_bytes"] = peak_memory()
-    with atomic_path(out_dir / layout.MESH_JSON) as tmp:
-        tmp.write_text(json.dumps(report, indent=2, default=float))
     return report
 
-def _reusable(out_dir: Path, config: Config) -> bool:
-    """Whether ``out_dir`` holds a complete build of this very config."""
+
+def _check_window(window, config):
+    """The ``--window`` zoom as four floats, refused before any meshing when it is not finite,
+    inverted or outside the mesh domain."""
+    if window is None:
+        return None
     try:
-        done = json.loads((out_dir / "build.json").read_text())
-    except (OSError, ValueError):
-        return False
-    files = layout.reuse_files(config)
-    return (done.get("fingerprint") == config.fingerprint()
-            and all((out_dir / f).is_file() for f in files))
+        w = tuple(float(v) for v in window)
+    except (TypeError, ValueError):
+        raise MeshError(f"window must be four numbers XMIN YMIN XMAX YMAX, got {window!r}")
+    if len(w) != 4 or not all(math.isfinite(v) for v in w):
+        raise MeshError(f"window must be four finite numbers XMIN YMIN XMAX YMAX, got {window!r}")
+    if not (w[0] < w[2] and w[1] < w[3]):
+        raise MeshError(f"window {list(w)} is inverted: need XMIN < XMAX and YMIN < YMAX")
+    from rasterfield.inputs import grid_of
+
+    domain = config.mesh.bounds or grid_of(config.grid).bounds
+    if w[2] <= domain[0] or w[0] >= domain[2] or w[3] <= domain[1] or w[1] >= domain[3]:
+        raise MeshError(f"window {list(w)} lies outside the mesh domain {list(domain)} "
+                        "(grid CRS units)")
+    return w
+
+
+def reusable(out_dir: Path, config: Config) -> tuple[bool, str]:
+    """Whether ``out_dir`` holds a complete build of this very config, and if not, why: no
+    build, another config or inputs (fingerprint), or files missing or not matching the build's
+    manifest (a mixed or damaged folder)."""
+    from rasterfield.transaction import verify
+
+    try:
+        done = json.loads((out_dir / layout.BUILD_JSON).read_text())
+    except FileNotFoundError:
+        return False, f"no {layout.BUILD_JSON} in {out_dir}"
+    except (OSError, ValueError) as exc:
+        return False, f"{out_dir / layout.BUILD_JSON} cannot be read ({exc})"
+    if done.get("fingerprint") != config.fingerprint():
+        return False, (f"the build in {out_dir} is of another config or other inputs "
+                       "(fingerprint differs)")
+    manifest = done.get("manifest", {})
+    missing = [f for f in layout.reuse_files(config) if f not in manifest]
+    bad = missing + verify(out_dir, manifest)
+    if bad:
+        return False, (f"the build in {out_dir} is incomplete or its files do not match its "
+                       f"manifest: {sorted(set(bad))[:5]}")
+    return True, "reused"

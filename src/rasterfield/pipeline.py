@@ -10,8 +10,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,15 +75,9 @@ class Work:
         """The DEM on the output grid and its report (bathymetry criteria need no halo: they
         see no coastline), read once."""
         if self._depth is None:
-            from rasterfield.bathymetry import read_depth
+            from rasterfield.bathymetry import depth_of
 
-            b = self.inputs.config.bathymetry
-            depth, report = read_depth(b["path"], self.out, positive=b.get("positive", "down"),
-                                       resampling=b.get("resampling", "bilinear"),
-                                       min_depth=b.get("dry_depth", 0.0))
-            log.info("depth from %s: %d wet, %d dry, %d nodata cells (dry and nodata: no "
-                     "constraint)", b["path"], report["wet"], report["dry"], report["nodata"])
-            self._depth = depth, report
+            self._depth = depth_of(self.inputs.config, self.out)
         return self._depth
 
 
@@ -179,72 +171,78 @@ def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = Tru
 
     Outputs (:func:`rasterfield.layout.build_files`): ``size.tif``, ``fields/<name>.tif``,
     ``criteria/<name>.tif``, ``size.pos`` (adaptive binary view), ``size.structured``,
-    ``size.png`` and ``build.json``. They are written into a staging folder and moved into
-    place only when all succeeded, so a failed build leaves no partial output.
+    ``size.png`` and ``build.json``. They are committed as one step
+    (:func:`rasterfield.transaction.writing`): a reader sees the previous complete build or this
+    one, the outputs of the previous build that this one does not write (and the mesh and
+    compare files that depended on it) are removed, files rasterfield did not write stay, and a
+    failed or killed build leaves the folder as it was.
 
     Returns the report that is written to ``build.json``.
     """
+    from rasterfield.transaction import writing
+
+    with writing(out_dir, owns=layout.is_build_output) as stage:
+        report = write_build(config, stage, pos_tolerance, plot)
+    return report
+
+
+def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
+                plot: bool = True) -> dict:
+    """Compute the size field and write every build output into ``folder`` (a staging folder:
+    no transaction here), ``build.json`` last with the manifest of the others."""
     from rasterfield.io.geotiff import write_geotiff
     from rasterfield.io.pos import write_pos
     from rasterfield.io.structured import write_structured
+    from rasterfield.transaction import manifest
 
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    stage = out_dir / f".staging-{os.getpid()}"
-    shutil.rmtree(stage, ignore_errors=True)
+    folder = Path(folder)
     t_start = time.perf_counter()
-    try:
-        def sink(result: FieldResult):
-            with timings.stage(f"write field {result.config.name!r}"):
-                write_geotiff(stage / layout.criterion_tif(result.config.name),
-                              result.criterion, grid, f"criterion {result.config.criterion}")
-                write_geotiff(stage / layout.field_tif(result.config.name), result.size,
-                              grid, "size")
 
-        timings = Timings()
-        inputs = prepare(config, timings)
-        grid = inputs.grid
-        result = size_grid(config, sink=sink, inputs=inputs, timings=timings)
-        size = result.size
-        with timings.stage("write size.tif"):
-            write_geotiff(stage / layout.SIZE_TIF, size, grid, "size")
-        with timings.stage("write size.structured"):
-            write_structured(stage / layout.SIZE_STRUCTURED, size, grid)
-        with timings.stage("write size.pos"):
-            pos = write_pos(stage / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
-        if plot:
-            from rasterfield.plot import plot_size
-            with timings.stage("write size.png"):
-                plot_size(stage / layout.SIZE_PNG, size, grid, inputs.coastlines)
-        report = {
-            "config": str(config.path),
-            "fingerprint": config.fingerprint(),
-            "grid": grid.to_dict(),
-            "halo_cells": inputs.halo,
-            "cells": grid.size,
-            "work_cells": inputs.work.size,
-            "floor": result.floor,
-            "size": {"min": float(size.min()), "median": float(np.median(_sample(size))),
-                     "max": float(size.max())},
-            "fields": result.fields,
-            "coastlines": {"kept": len(inputs.coastlines) if inputs.coastlines else 0,
-                           "invalid_polygons": inputs.coastlines.invalid
-                           if inputs.coastlines else 0,
-                           "skipped": inputs.skipped,
-                           "sets": {k: int(v.size) for k, v in inputs.sets.items()}},
-            "pos": pos,
-            "timings_s": timings.stages,
-            "peak_memory_after_stage_bytes": timings.peaks,
-            "total_s": time.perf_counter() - t_start,
-            "peak_memory_bytes": peak_memory(),
-        }
-        report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / inputs.work.size
-        (stage / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
-        for src in sorted(stage.rglob("*")):
-            if src.is_file():
-                dst = out_dir / src.relative_to(stage)
-                dst.parent.mkdir(parents=True, exist_ok=True)
-                os.replace(src, dst)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+    def sink(result: FieldResult):
+        with timings.stage(f"write field {result.config.name!r}"):
+            write_geotiff(folder / layout.criterion_tif(result.config.name), result.criterion,
+                          grid, f"criterion {result.config.criterion}")
+            write_geotiff(folder / layout.field_tif(result.config.name), result.size, grid,
+                          "size")
+
+    timings = Timings()
+    inputs = prepare(config, timings)
+    grid = inputs.grid
+    result = size_grid(config, sink=sink, inputs=inputs, timings=timings)
+    size = result.size
+    with timings.stage("write size.tif"):
+        write_geotiff(folder / layout.SIZE_TIF, size, grid, "size")
+    with timings.stage("write size.structured"):
+        write_structured(folder / layout.SIZE_STRUCTURED, size, grid)
+    with timings.stage("write size.pos"):
+        pos = write_pos(folder / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
+    if plot:
+        from rasterfield.plot import plot_size
+        with timings.stage("write size.png"):
+            plot_size(folder / layout.SIZE_PNG, size, grid, inputs.coastlines)
+    report = {
+        "config": str(config.path),
+        "fingerprint": config.fingerprint(),
+        "grid": grid.to_dict(),
+        "halo_cells": inputs.halo,
+        "cells": grid.size,
+        "work_cells": inputs.work.size,
+        "floor": result.floor,
+        "size": {"min": float(size.min()), "median": float(np.median(_sample(size))),
+                 "max": float(size.max())},
+        "fields": result.fields,
+        "coastlines": {"kept": len(inputs.coastlines) if inputs.coastlines else 0,
+                       "invalid_polygons": inputs.coastlines.invalid if inputs.coastlines else 0,
+                       "skipped": inputs.skipped,
+                       "sets": {k: int(v.size) for k, v in inputs.sets.items()}},
+        "pos": pos,
+        "timings_s": timings.stages,
+        "peak_memory_after_stage_bytes": timings.peaks,
+        "total_s": time.perf_counter() - t_start,
+        "peak_memory_bytes": peak_memory(),
+    }
+    report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / inputs.work.size
+    written = [f for f in layout.build_files(config, plot) if f != layout.BUILD_JSON]
+    report["manifest"] = manifest(folder, written)
+    (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
