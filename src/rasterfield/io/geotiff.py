@@ -1,40 +1,193 @@
-"""float32 GeoTIFFs of grids, with the grid's CRS and transform."""
+"""float32 GeoTIFFs of grids, ready for a GIS: CRS, transform, units, a land mask, overviews.
+
+Land is a GDAL internal mask band, not nodata: the values under land are kept, because gmsh
+interpolates the size grid across the coast and a reader of the file may want them, while QGIS
+or GDAL hide the masked cells. Grids larger than ``overviews_above`` cells a side get internal
+overviews built with the *minimum* of each block (sea cells first): an average or a nearest
+sample would wash out or skip a strait narrower than the block, which is exactly where the
+sizes are small.
+"""
 
 from __future__ import annotations
 
+import math
+import warnings
+
 import numpy as np
 import rasterio
+from rasterio.enums import Resampling
+from rasterio.errors import NotGeoreferencedWarning, RasterioIOError
 from rasterio.windows import Window
 
 from rasterfield.grid import Grid
 from rasterfield.io._atomic import atomic_path
+from rasterfield.io._diskfull import disk_full_error, disk_full_errors, is_disk_full
+
+# Rows written per block, so a cropped view of the grid is copied a block at a time.
+_ROWS = 1024
+_TILE = 256
 
 
-def write_geotiff(path, values: np.ndarray, grid: Grid, description: str = "") -> None:
-    """Write ``values`` (shape ``grid.shape``) as a tiled, DEFLATE-compressed float32 GeoTIFF.
+def write_geotiff(path, values: np.ndarray, grid: Grid, description: str = "", *,
+                  units: str | None = None, land: np.ndarray | None = None,
+                  overviews_above: int = 2048) -> None:
+    """Write ``values`` as a tiled, DEFLATE-compressed float32 GeoTIFF.
 
-    ``inf`` is kept as it is (e.g. a criterion with no coastline in reach).
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output file; written under a temporary name and renamed, so a failure leaves no file.
+    values : ndarray, shape ``grid.shape``
+        Values per cell (row 0 north). ``inf`` is kept as it is (e.g. a criterion with no
+        coastline in reach).
+    grid : Grid
+        The grid of ``values``: CRS and transform of the file.
+    description : str, optional
+        What the band holds (e.g. ``"size"``); stored as the band description with the units
+        appended, ``"size (metre)"``.
+    units : str, optional
+        Units of the values, stored as the band's unit type (what QGIS shows) and as the band
+        tag ``units``. Default: the linear unit of the grid's CRS (sizes, distances and widths
+        are lengths in CRS units).
+    land : bool ndarray, shape ``grid.shape``, optional
+        Cells to mask (True = land, e.g. :func:`rasterfield.rasterize.land_mask`), written as
+        a GDAL internal mask band. The values under the mask are written unchanged.
+    overviews_above : int, optional
+        Build internal overviews (factors 2, 4, ... down to one 256-cell tile) when the grid is
+        larger than this many cells along either side. An overview cell holds the minimum of
+        its sea cells (of all its cells where they are all land) and is masked only where all
+        its cells are land.
+
+    Raises
+    ------
+    ValueError
+        If ``values`` or ``land`` do not have the grid's shape.
+    OSError
+        ``ENOSPC``, naming ``path``, when the device fills up: GDAL does not report every failed
+        write (a failing flush of its block cache goes unreported), so a file that leaves less
+        than 1 MiB free on the device is not trusted either.
     """
     if values.shape != grid.shape:
         raise ValueError(f"{path}: values of shape {values.shape} do not match the grid "
                          f"{grid.shape}")
+    if land is not None:
+        land = np.asarray(land, dtype=bool)
+        if land.shape != grid.shape:
+            raise ValueError(f"{path}: land mask of shape {land.shape} does not match the grid "
+                             f"{grid.shape}")
+    units = units or grid.crs.linear_units or "CRS units"
+    tiled = grid.nx >= _TILE and grid.ny >= _TILE
     profile = dict(driver="GTiff", width=grid.nx, height=grid.ny, count=1, dtype="float32",
                    crs=grid.crs, transform=grid.transform, compress="deflate", predictor=3,
-                   zlevel=1, tiled=grid.nx >= 256 and grid.ny >= 256,
-                   blockxsize=256, blockysize=256, BIGTIFF="IF_SAFER")
-    with atomic_path(path) as tmp:
+                   zlevel=1, tiled=tiled, blockxsize=_TILE, blockysize=_TILE,
+                   BIGTIFF="IF_SAFER")
+    factors = _overview_factors(grid.shape) if max(grid.shape) > overviews_above else []
+    with atomic_path(path) as tmp, disk_full_errors(path):
         with rasterio.open(tmp, "w", **profile) as dst:
-            for r in range(0, grid.ny, 1024):
-                # row blocks: a cropped view is copied a block at a time, not all at once
-                block = np.ascontiguousarray(values[r:r + 1024], dtype=np.float32)
+            dst.units = (units,)
+            dst.update_tags(1, units=units)
+            dst.set_band_description(1, f"{description} ({units})" if description else units)
+            if land is not None:
+                for r in range(0, grid.ny, _ROWS):
+                    sea = ~land[r:r + _ROWS]
+                    dst.write_mask(sea.view(np.uint8) * np.uint8(255),
+                                   window=Window(0, r, grid.nx, sea.shape[0]))
+            if factors:
+                # Placeholders, built before the values are written so they compress to almost
+                # nothing; _write_min_overviews fills them (rasterio offers no minimum here).
+                dst.build_overviews(factors, Resampling.nearest)
+            for r in range(0, grid.ny, _ROWS):
+                block = np.ascontiguousarray(values[r:r + _ROWS], dtype=np.float32)
                 dst.write(block, 1, window=Window(0, r, grid.nx, block.shape[0]))
-            if description:
-                dst.set_band_description(1, description)
+        if factors:
+            _write_min_overviews(tmp, values, land, factors)
+        if is_disk_full(path):
+            raise disk_full_error(path)
 
 
 def read_geotiff(path) -> tuple[np.ndarray, Grid]:
-    """Band 1 of a GeoTIFF written by :func:`write_geotiff` and the grid it lies on."""
+    """Band 1 of a GeoTIFF written by :func:`write_geotiff` and the grid it lies on.
+
+    The values under the land mask are returned as written (read the mask with rasterio's
+    ``read_masks`` if needed).
+    """
     with rasterio.open(path) as src:
         t = src.transform
         grid = Grid(t.c, t.f, t.a, (src.height, src.width), src.crs)
         return src.read(1), grid
+
+
+def _overview_factors(shape) -> list[int]:
+    """2, 4, 8, ... until the coarsest overview fits in one tile along its longer side."""
+    factors = []
+    f = 1
+    while math.ceil(max(shape) / f) > _TILE:
+        f *= 2
+        factors.append(f)
+    return factors
+
+
+def _write_min_overviews(tmp, values, land, factors) -> None:
+    """Overwrite the overviews of ``tmp`` with block minima of ``values`` (and its mask
+    overviews with "all land"), through GDAL's ``GTIFF_DIR`` access to each image file
+    directory of the TIFF, by bands of source rows."""
+    wanted = {(math.ceil(values.shape[0] / f), math.ceil(values.shape[1] / f)): f
+              for f in factors}
+    data_dirs, mask_dirs = {}, {}
+    with warnings.catch_warnings():
+        # an overview directory carries no georeferencing of its own
+        warnings.simplefilter("ignore", NotGeoreferencedWarning)
+        k = 2
+        while True:
+            try:
+                with rasterio.open(f"GTIFF_DIR:{k}:{tmp}") as d:
+                    shape, dtype = d.shape, d.dtypes[0]
+            except RasterioIOError:
+                break
+            if shape in wanted:
+                (data_dirs if dtype == "float32" else mask_dirs)[wanted[shape]] = k
+            k += 1
+        missing = [f for f in factors if f not in data_dirs or (land is not None
+                                                                and f not in mask_dirs)]
+        if missing:
+            raise RuntimeError(f"{tmp}: GDAL wrote no overview directory for factors {missing}")
+        for f in factors:
+            rows = f * max(1, _ROWS // f)
+            with rasterio.open(f"GTIFF_DIR:{data_dirs[f]}:{tmp}", "r+") as dst:
+                for r in range(0, values.shape[0], rows):
+                    band_land = None if land is None else land[r:r + rows]
+                    low = _block_min(values[r:r + rows], band_land, f)
+                    dst.write(low, 1, window=Window(0, r // f, low.shape[1], low.shape[0]))
+            if land is None:
+                continue
+            with rasterio.open(f"GTIFF_DIR:{mask_dirs[f]}:{tmp}", "r+") as dst:
+                for r in range(0, values.shape[0], rows):
+                    all_land = _block_all(land[r:r + rows], f)
+                    sea = (~all_land).view(np.uint8) * np.uint8(255)
+                    dst.write(sea, 1, window=Window(0, r // f, sea.shape[1], sea.shape[0]))
+
+
+def _pad(a, f, fill):
+    """``a`` padded with ``fill`` on the south and east to whole ``f x f`` blocks, reshaped to
+    ``(rows / f, f, cols / f, f)``."""
+    py, px = -a.shape[0] % f, -a.shape[1] % f
+    if py or px:
+        a = np.pad(a, ((0, py), (0, px)), constant_values=fill)
+    return a.reshape(a.shape[0] // f, f, a.shape[1] // f, f)
+
+
+def _block_min(values, land, f) -> np.ndarray:
+    """float32 minimum of each ``f x f`` block: over its sea cells, over all its cells where
+    there is no sea cell (``land`` None: over all cells)."""
+    v = np.asarray(values, dtype=np.float32)
+    every = np.fmin.reduce(np.fmin.reduce(_pad(v, f, np.inf), axis=3), axis=1)
+    if land is None:
+        return every
+    sea = np.fmin.reduce(np.fmin.reduce(_pad(np.where(land, np.float32(np.nan), v), f, np.nan),
+                                        axis=3), axis=1)
+    return np.where(np.isnan(sea), every, sea)
+
+
+def _block_all(land, f) -> np.ndarray:
+    """Whether every cell of each ``f x f`` block is land (cells beyond the grid count as land)."""
+    return np.logical_and.reduce(np.logical_and.reduce(_pad(land, f, True), axis=3), axis=1)

@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from rasterfield.io._atomic import atomic_path
+from rasterfield.io._diskfull import disk_full_errors
 from rasterfield.io.structured import check_sizes
 
 # gmsh reads the list of SQ doubles with a C int count: 16 doubles per quadrangle.
@@ -127,7 +128,7 @@ def write_pos(path, values, grid, tolerance=0.01, adaptive=True, name="size") ->
     counts[_SQ_COUNT_INDEX] = count
     header = (f"$PostFormat\n1.3 1 8\n$EndPostFormat\n$View\n"
               f"{stored_name} 1 {' '.join(map(str, counts))}\n").encode("ascii")
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, disk_full_errors(path):
         with open(tmp, "wb") as f:
             f.write(header)
             np.array([1], dtype="<i4").tofile(f)

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from rasterfield.io._atomic import atomic_path
+from rasterfield.io._diskfull import disk_full_errors
 
 _HEADER = np.dtype([("origin", "<f8", 3), ("spacing", "<f8", 3), ("counts", "<i4", 3)])
 
@@ -78,7 +79,7 @@ def write_structured(path, values, grid) -> dict:
 
     northwards = values[::-1]
     buf = np.empty((_BLOCK_COLS, grid.ny), dtype="<f8")
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, disk_full_errors(path):
         with open(tmp, "wb") as f:
             header.tofile(f)
             for c0 in range(0, grid.nx, _BLOCK_COLS):
