@@ -1,50 +1,85 @@
-"""Figures (matplotlib, Agg backend): the size map."""
+"""Figures: the size map, the mesh with its quality, raster against exact.
+
+Every figure is a :class:`matplotlib.figure.Figure` drawn by the Agg canvas, never pyplot: no
+global matplotlib state is touched (a caller's backend and open figures stay as they were), and
+matplotlib is imported only when a figure is made, so ``import rasterfield.plot`` is cheap.
+
+What the figures share, so that they can be read side by side: axes in km, sizes as log10 of km
+on the colour bars, land in grey, and a lon/lat graticule on stereographic grids.
+"""
 
 from __future__ import annotations
 
 import math
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import shapely  # noqa: E402
-from skimage.measure import block_reduce  # noqa: E402
+from rasterfield.grid import Grid, sphere_radius
+from rasterfield.io._atomic import atomic_path
+from rasterfield.io._diskfull import disk_full_errors
 
-from rasterfield.grid import Grid  # noqa: E402
-from rasterfield.io._atomic import atomic_path  # noqa: E402
+LAND = "0.82"
+"""Grey of land (and of anything not meshed)."""
+
+QUALITY_LINE = 0.3
+"""gamma below which a triangle is marked as poor on the quality histogram."""
 
 
-def plot_size(path, size: np.ndarray, grid: Grid, coastlines=None, max_pixels: int = 1500):
-    """PNG map of log10(size) with the coastlines drawn. Grids larger than ``max_pixels`` a side
-    are shown by the minimum of each block of cells, so a strait narrower than a block still
-    shows its fine sizes (a stride would skip it)."""
+def plot_size(path, size: np.ndarray, grid: Grid, coastlines=None, max_pixels: int = 1500, *,
+              title: str | None = None, size_range: tuple[float, float] | None = None):
+    """PNG map of log10 of the mesh size in km, land in grey, coastlines drawn.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output PNG; written under a temporary name and renamed.
+    size : ndarray, shape ``grid.shape``
+        Mesh size (CRS units) per cell.
+    grid : Grid
+    coastlines : rasterfield.coastlines.Coastlines, optional
+        Land polygons are filled grey, coastlines drawn in black.
+    max_pixels : int
+        Grids larger than this many cells a side are shown by the minimum of each block of
+        cells, so a strait narrower than a block still shows its fine sizes (a stride would
+        skip it).
+    title : str, optional
+        Default: "Mesh size" with the range and the grid's cells.
+    size_range : (float, float), optional
+        Colour range (km); pass the same to :func:`plot_mesh` to compare the two figures colour
+        for colour. Default: the range of ``size``.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from skimage.measure import block_reduce
+
+    km = _km_per_unit(grid.crs)
     step = max(1, math.ceil(max(grid.shape) / max_pixels))
-    xmin, ymin, xmax, ymax = grid.bounds
-    fig, ax = plt.subplots(figsize=(8, 8 * grid.ny / grid.nx + 0.5), dpi=150)
+    xmin, ymin, xmax, ymax = (v * km for v in grid.bounds)
+    fig = _figure(8, 8 * grid.ny / grid.nx + 0.8, 150)
+    ax = fig.add_subplot()
     shown = block_reduce(size, (step, step), np.min, cval=np.inf) if step > 1 else size
-    im = ax.imshow(np.log10(shown), extent=(xmin, xmax, ymin, ymax),
-                   origin="upper", cmap="viridis", interpolation="nearest")
-    if coastlines is not None and len(coastlines):
-        for part in shapely.get_parts(shapely.get_parts(coastlines.lines)):
-            xy = shapely.get_coordinates(part)
-            ax.plot(xy[:, 0], xy[:, 1], color="k", lw=0.4)
-    ax.set_xlim(xmin, xmax)
-    ax.set_ylim(ymin, ymax)
-    ax.set_aspect("equal")
-    ax.set_xlabel(f"x ({grid.crs.linear_units or 'CRS units'})")
-    ax.set_ylabel(f"y ({grid.crs.linear_units or 'CRS units'})")
-    fig.colorbar(im, ax=ax, shrink=0.8, label="log10 size (CRS units)")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", bbox_inches="tight")
-    plt.close(fig)
+    lo, hi = size_range or (float(np.min(size)) * km, float(np.max(size)) * km)
+    im = ax.imshow(np.log10(shown * km), extent=(xmin, xmax, ymin, ymax), origin="upper",
+                   cmap="viridis", interpolation="nearest", vmin=math.log10(lo),
+                   vmax=math.log10(hi))
+    _draw_coastlines(ax, coastlines, km)
+    _frame(ax, (xmin, ymin, xmax, ymax), grid.crs, km)
+    fig.colorbar(im, ax=ax, shrink=0.8, label="log10 size (km)")
+    shown_note = f", minimum of {step} x {step} blocks shown" if step > 1 else ""
+    ax.set_title(title or f"Mesh size: {lo:.3g} to {hi:.3g} km; {grid.ny:,} x {grid.nx:,} cells "
+                          f"of {grid.resolution * km:.3g} km{shown_note}", fontsize=9)
+    _save(fig, path, tight=True)
+    return fig
 
 
 def plot_mesh(path, xy: np.ndarray, triangles: np.ndarray, crs, geometry=None, window=None,
-              edges_below: int = 100_000):
+              edges_below: int = 100_000, *, quality: np.ndarray | None = None,
+              title: str | None = None, size_range: tuple[float, float] | None = None):
     """PNG of a triangle mesh, each triangle coloured by log10 of its circumradius in km (as the
-    paper's Figures 3-8), with the coast curves drawn.
+    paper's Figures 3-8), with the coast curves drawn and, given ``quality``, a histogram of
+    gamma per triangle beside it.
 
     Parameters
     ----------
@@ -54,20 +89,37 @@ def plot_mesh(path, xy: np.ndarray, triangles: np.ndarray, crs, geometry=None, w
     triangles : ndarray of int (m, 3)
         Node indices per triangle.
     crs : rasterio.crs.CRS
-        The projected CRS of ``xy``; its unit converts radii to km.
+        The projected CRS of ``xy``; its unit converts to km.
     geometry : rasterfield.geometry.SeaGeometry, optional
         Its coast pieces are drawn.
     window : (xmin, ymin, xmax, ymax), optional
         Zoom (CRS units): only triangles with their centroid inside are drawn.
     edges_below : int
         Triangle edges are drawn when fewer triangles than this are shown.
+    quality : ndarray (m,), optional
+        gmsh's gamma per triangle (1 = equilateral); shown as a histogram with a line at
+        :data:`QUALITY_LINE`, over all triangles (not only the window's).
+    title : str, optional
+        Default: the number of triangles shown.
+    size_range : (float, float), optional
+        Colour range (km), e.g. the size grid's, as given to :func:`plot_size`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Notes
+    -----
+    Land and anything else not meshed shows the grey background. The circumradius of an
+    equilateral triangle of edge h is h / sqrt(3): a mesh that follows a size field h exactly
+    shows colours 0.24 (log10 sqrt 3) below the size map's.
     """
+    km = _km_per_unit(crs)
     a, b, c = (xy[triangles[:, k]] for k in range(3))
     la, lb, lc = (np.hypot(*(q - r).T) for q, r in ((b, c), (c, a), (a, b)))
     area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
                         - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-    to_km = (crs.linear_units_factor[1] if crs is not None else 1.0) / 1000.0
-    radius_km = la * lb * lc / (4 * np.maximum(area, np.finfo(float).tiny)) * to_km
+    radius_km = la * lb * lc / (4 * np.maximum(area, np.finfo(float).tiny)) * km
     xmin, ymin = xy.min(axis=0)
     xmax, ymax = xy.max(axis=0)
     shown = np.ones(len(triangles), bool)
@@ -76,83 +128,242 @@ def plot_mesh(path, xy: np.ndarray, triangles: np.ndarray, crs, geometry=None, w
         centre = (a + b + c) / 3
         shown = ((centre[:, 0] >= xmin) & (centre[:, 0] <= xmax)
                  & (centre[:, 1] >= ymin) & (centre[:, 1] <= ymax))
-    height = 8 * (ymax - ymin) / max(xmax - xmin, np.finfo(float).tiny)
-    fig, ax = plt.subplots(figsize=(8, min(max(height, 2.0), 16.0) + 0.5), dpi=150)
+    box = tuple(v * km for v in (xmin, ymin, xmax, ymax))
+    height = min(max(8 * (ymax - ymin) / max(xmax - xmin, np.finfo(float).tiny), 2.0), 16.0)
+    fig = _figure(8 + (3.5 if quality is not None else 0), height + 0.8, 150)
+    if quality is not None:
+        ax, hist = fig.subplots(1, 2, gridspec_kw={"width_ratios": [8, 3]})
+    else:
+        ax, hist = fig.add_subplot(), None
+    ax.set_facecolor(LAND)
     if shown.any():
-        im = ax.tripcolor(xy[:, 0], xy[:, 1], triangles[shown],
+        kw = {}
+        if size_range is not None:
+            kw = dict(vmin=math.log10(size_range[0]), vmax=math.log10(size_range[1]))
+        im = ax.tripcolor(xy[:, 0] * km, xy[:, 1] * km, triangles[shown],
                           facecolors=np.log10(radius_km[shown]), cmap="viridis",
                           edgecolors="k" if shown.sum() < edges_below else "none",
-                          linewidth=0.05, rasterized=True)
+                          linewidth=0.05, rasterized=True, **kw)
         fig.colorbar(im, ax=ax, shrink=0.8, label="log10 circumradius (km)")
     if geometry is not None:
-        for piece in geometry.pieces:
-            if piece.kind == "coast":
-                ax.plot(piece.xy[:, 0], piece.xy[:, 1], color="k", lw=0.4)
-    ax.set_xlim(xmin, xmax)
-    ax.set_ylim(ymin, ymax)
-    ax.set_aspect("equal")
-    unit = (crs.linear_units if crs is not None else None) or "CRS units"
-    ax.set_xlabel(f"x ({unit})")
-    ax.set_ylabel(f"y ({unit})")
-    ax.set_title(f"{int(shown.sum()):,} triangles")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", bbox_inches="tight")
-    plt.close(fig)
+        coast = [piece.xy * km for piece in geometry.pieces if piece.kind == "coast"]
+        _draw_lines(ax, coast, 0.4)
+    _frame(ax, box, crs, km)
+    ax.set_title(title or f"Mesh: {int(shown.sum()):,} triangles"
+                          + (" in the window" if window is not None else "")
+                          + "; grey: land, not meshed", fontsize=9)
+    if hist is not None:
+        _quality_histogram(hist, np.asarray(quality, dtype=float))
+    _save(fig, path, tight=True)
+    return fig
 
 
 def plot_compare(path, points: np.ndarray, errors_px: dict, grid: Grid, coastlines=None,
                  lattice: tuple[int, int] | None = None, max_points: int = 200_000):
     """PNG of raster - exact: one map per entry of ``errors_px`` (name -> (n,) error in pixels at
-    ``points`` (n, 2)) and a histogram of all of them.
+    ``points`` (n, 2), CRS units) and a histogram of all of them.
 
     On a ``lattice`` (rows, cols) of cell centres the maps are images; otherwise scatter plots of
-    at most ``max_points`` points. Colours are clipped at the 99.5th percentile of |error| so that
-    a few cut-off switches do not wash out the rest.
+    at most ``max_points`` points. Map colours are clipped at the 99.5th percentile of |error| so
+    that a few cut-off switches do not wash out the rest, and the histogram's range at the 99.9th
+    percentile; both say so on the figure with the worst error, and the histogram's clipped
+    values pile up in its end bins rather than vanish.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
+    km = _km_per_unit(grid.crs)
     names = list(errors_px)
     cols = min(3, len(names) + 1)
     rows = math.ceil((len(names) + 1) / cols)
     aspect = grid.ny / grid.nx
-    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 4.5 * rows * max(0.5, min(aspect, 2))),
-                             dpi=120, squeeze=False)
-    axes = axes.ravel()
-    xmin, ymin, xmax, ymax = grid.bounds
+    fig = _figure(5 * cols, 4.5 * rows * max(0.5, min(aspect, 2)), 120)
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    box = tuple(v * km for v in grid.bounds)
     stride = max(1, math.ceil(len(points) / max_points))
-    parts = (shapely.get_parts(shapely.get_parts(coastlines.lines))
-             if coastlines is not None and len(coastlines) else [])
     for ax, name in zip(axes, names):
         e = errors_px[name]
+        worst = float(np.nanmax(np.abs(e))) if np.isfinite(e).any() else 0.0
         lim = max(float(np.nanpercentile(np.abs(e), 99.5)), 1e-6)
+        extend = "both" if worst > lim else "neither"
         if lattice is not None:
-            x0, x1 = points[:, 0].min(), points[:, 0].max()
-            y0, y1 = points[:, 1].min(), points[:, 1].max()
+            x0, x1 = points[:, 0].min() * km, points[:, 0].max() * km
+            y0, y1 = points[:, 1].min() * km, points[:, 1].max() * km
             im = ax.imshow(e.reshape(lattice), extent=(x0, x1, y0, y1), origin="upper",
                            cmap="RdBu_r", vmin=-lim, vmax=lim, interpolation="nearest")
         else:
-            im = ax.scatter(points[::stride, 0], points[::stride, 1], c=e[::stride], s=1,
-                            cmap="RdBu_r", vmin=-lim, vmax=lim, linewidths=0)
-        for part in parts:
-            xy = shapely.get_coordinates(part)
-            ax.plot(xy[:, 0], xy[:, 1], color="k", lw=0.3)
-        ax.set_xlim(xmin, xmax)
-        ax.set_ylim(ymin, ymax)
-        ax.set_aspect("equal")
-        ax.set_title(f"{name}: raster - exact (px)", fontsize=9)
-        ax.tick_params(labelsize=7)
-        fig.colorbar(im, ax=ax, shrink=0.8)
+            im = ax.scatter(points[::stride, 0] * km, points[::stride, 1] * km, c=e[::stride],
+                            s=1, cmap="RdBu_r", vmin=-lim, vmax=lim, linewidths=0)
+        _draw_coastlines(ax, coastlines, km, lw=0.3)
+        _frame(ax, box, grid.crs, km, labelsize=7)
+        clipped = f"\ncolours clipped at +-{lim:.2g} px; worst {worst:.3g} px" \
+            if worst > lim else ""
+        ax.set_title(f"{name}: raster - exact (px){clipped}", fontsize=8)
+        fig.colorbar(im, ax=ax, shrink=0.8, extend=extend, label="pixels")
     ax = axes[len(names)]
-    lim = max(max(float(np.nanpercentile(np.abs(e), 99.9)) for e in errors_px.values()), 1e-3)
+    finite = [e[np.isfinite(e)] for e in errors_px.values()]
+    lim = max(max((float(np.percentile(np.abs(e), 99.9)) for e in finite if e.size),
+                  default=0.0), 1e-3)
+    worst = max((float(np.abs(e).max()) for e in finite if e.size), default=0.0)
     bins = np.linspace(-lim, lim, 101)
-    for name in names:
-        # values beyond the range pile up in the end bins instead of vanishing
-        ax.hist(np.clip(errors_px[name], -lim, lim), bins=bins, histtype="step", label=name)
+    for name, e in zip(names, finite):
+        ax.hist(np.clip(e, -lim, lim), bins=bins, histtype="step", label=name)
     ax.set_yscale("log")
     ax.set_xlabel("raster - exact (pixels)")
     ax.set_ylabel("points")
     ax.legend(fontsize=7)
+    if worst > lim:
+        beyond = sum(int(np.count_nonzero(np.abs(e) > lim)) for e in finite)
+        ax.set_title(f"clipped at +-{lim:.2g} px (99.9th percentile): {beyond:,} points beyond, "
+                     f"in the end bins;\nworst |error| {worst:.3g} px", fontsize=8)
+    else:
+        ax.set_title("all errors", fontsize=8)
     for extra in axes[len(names) + 1:]:
         extra.set_visible(False)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
+    _save(fig, path, tight=False)
+    return fig
+
+
+def _figure(width, height, dpi):
+    """A Figure on its own Agg canvas (no pyplot, no global state)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig, path, tight):
+    with atomic_path(path) as tmp, disk_full_errors(path):
+        fig.savefig(tmp, format="png", bbox_inches="tight" if tight else None)
+
+
+def _km_per_unit(crs) -> float:
+    """km per CRS unit (without a CRS the units are taken as metres)."""
+    return (crs.linear_units_factor[1] if crs is not None else 1.0) / 1000.0
+
+
+def _frame(ax, box, crs, km, labelsize=None):
+    """Limits, equal aspect, km axes without offset, and the graticule on stereographic grids."""
+    xmin, ymin, xmax, ymax = box
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
+    ax.set_aspect("equal")
+    # a 1e6 offset on the axis is unreadable next to a map: plain km
+    ax.ticklabel_format(useOffset=False, style="plain")
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    if labelsize:
+        ax.tick_params(labelsize=labelsize)
+    if crs is not None and sphere_radius(crs) is not None:
+        _graticule(ax, crs, box, km)
+
+
+def _draw_lines(ax, lines, lw):
+    from matplotlib.collections import LineCollection
+
+    if lines:
+        ax.add_collection(LineCollection(lines, colors="k", linewidths=lw))
+
+
+def _draw_coastlines(ax, coastlines, km, lw=0.4):
+    """Land polygons filled grey under the coastlines drawn in black."""
+    import shapely
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path
+
+    if coastlines is None or not len(coastlines):
+        return
+    land = np.array([g for g in coastlines.land if g is not None and not g.is_empty],
+                    dtype=object)
+    if land.size:
+        # normalize orients every exterior one way and every hole the other, so the nonzero
+        # winding rule of the fill cuts the holes (lakes) out of one compound path
+        rings = shapely.get_rings(shapely.normalize(land))
+        xy, ring = shapely.get_coordinates(rings, return_index=True)
+        codes = np.full(len(xy), Path.LINETO, dtype=Path.code_type)
+        starts = np.r_[0, np.flatnonzero(np.diff(ring)) + 1]
+        codes[starts] = Path.MOVETO
+        codes[np.r_[starts[1:] - 1, len(xy) - 1]] = Path.CLOSEPOLY
+        ax.add_patch(PathPatch(Path(xy * km, codes), facecolor=LAND, edgecolor="none",
+                               zorder=1.5))
+    parts = shapely.get_parts(shapely.get_parts(coastlines.lines))
+    _draw_lines(ax, [shapely.get_coordinates(p) * km for p in parts], lw)
+
+
+_STEPS = (0.01, 0.02, 0.05, 0.1, 0.2, 0.25, 0.5, 1, 2, 5, 10, 15, 30, 45)
+
+
+def _graticule(ax, crs, box, km):
+    """Meridians and parallels over the km box of a stereographic CRS, labelled at the edges."""
+    from pyproj import CRS, Transformer
+
+    proj = CRS.from_wkt(crs.to_wkt())
+    to_lonlat = Transformer.from_crs(proj, proj.geodetic_crs, always_xy=True)
+    to_xy = Transformer.from_crs(proj.geodetic_crs, proj, always_xy=True)
+    xmin, ymin, xmax, ymax = (v / km for v in box)
+    gx, gy = np.meshgrid(np.linspace(xmin, xmax, 41), np.linspace(ymin, ymax, 41))
+    lon, lat = to_lonlat.transform(gx.ravel(), gy.ravel())
+    lon0 = float(crs.to_dict().get("lon_0", 0.0))
+    lon = (np.asarray(lon) - lon0 + 180) % 360 - 180 + lon0  # continuous across the antimeridian
+    lat = np.asarray(lat)
+    px, py = to_xy.transform(0.0, 90.0)
+    if xmin <= px <= xmax and ymin <= py <= ymax:
+        lon, lat = np.array([lon0 - 180, lon0 + 180]), np.r_[lat, 90.0]
+    qx, qy = to_xy.transform(0.0, -90.0)
+    if xmin <= qx <= xmax and ymin <= qy <= ymax:
+        lon, lat = np.array([lon0 - 180, lon0 + 180]), np.r_[lat, -90.0]
+    span = max(lon.max() - lon.min(), lat.max() - lat.min())
+    step = next((s for s in _STEPS if s >= span / 8), 90)
+    style = dict(color="0.35", lw=0.4, ls=(0, (4, 3)), zorder=2.5)
+    label = dict(fontsize=6, color="0.25", zorder=2.6, clip_on=True,
+                 bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.7))
+    inside = (lambda x, y: (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax))
+    lats = np.linspace(max(lat.min(), -89.9), min(lat.max(), 89.9), 200)
+    for m in np.arange(math.ceil(lon.min() / step) * step, lon.max() + 1e-9, step):
+        x, y = (np.asarray(v) for v in to_xy.transform(np.full_like(lats, m), lats))
+        ok = inside(x, y)
+        if ok.sum() < 2:
+            continue
+        ax.plot(x * km, y * km, **style)
+        k = np.flatnonzero(ok)[np.argmin(y[ok])]
+        ax.text(x[k] * km, y[k] * km, _degrees(m, "EW", step), ha="center", va="bottom", **label)
+    lons = np.linspace(lon.min(), lon.max(), 400)
+    for p in np.arange(math.ceil(lat.min() / step) * step, lat.max() + 1e-9, step):
+        if abs(p) >= 90:
+            continue
+        x, y = (np.asarray(v) for v in to_xy.transform(lons, np.full_like(lons, p)))
+        ok = inside(x, y)
+        if ok.sum() < 2:
+            continue
+        ax.plot(x * km, y * km, **style)
+        k = np.flatnonzero(ok)[np.argmin(x[ok])]
+        ax.text(x[k] * km, y[k] * km, _degrees(p, "NS", step), ha="left", va="center", **label)
+
+
+def _degrees(value, hemispheres, step) -> str:
+    """``23.5°E``-style label with as many decimals as ``step`` needs."""
+    value = (value + 180) % 360 - 180 if hemispheres == "EW" else value
+    decimals = max(0, -math.floor(math.log10(step))) if step < 1 else 0
+    side = hemispheres[0] if value >= 0 else hemispheres[1]
+    return f"{abs(value):.{decimals}f}\N{DEGREE SIGN}{side if abs(value) > 1e-9 else ''}"
+
+
+def _quality_histogram(ax, quality):
+    """Histogram of gamma in [0, 1] (log counts) with the :data:`QUALITY_LINE`."""
+    ax.hist(quality, bins=np.linspace(0, 1, 51), color="0.4")
+    ax.set_yscale("log")
+    ax.axvline(QUALITY_LINE, color="tab:red", lw=1, ls="--")
+    poor = int(np.count_nonzero(quality < QUALITY_LINE))
+    share = poor / max(len(quality), 1)
+    ax.text(QUALITY_LINE + 0.02, 0.97, f"{poor:,} below {QUALITY_LINE} ({share:.2%})",
+            transform=ax.get_xaxis_transform(), fontsize=7, color="tab:red", va="top")
+    ax.set_xlim(0, 1)
+    ax.set_xlabel("gamma (1 = equilateral)")
+    ax.set_ylabel("triangles")
+    low = f"min {quality.min():.3f}, " if len(quality) else ""
+    ax.set_title(f"Element quality: {low}mean {quality.mean() if len(quality) else 0:.3f}",
+                 fontsize=9)
