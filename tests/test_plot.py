@@ -64,7 +64,7 @@ def test_size_map_is_log10_km_with_land_grey_and_lake_open(tmp_path):
     ax = fig.axes[0]
     assert ax.get_xlabel() == "x (km)" and ax.get_ylabel() == "y (km)"
     assert fig.axes[1].get_ylabel() == "log10 size (km)"
-    assert ax.get_title().startswith("Mesh size: 0.1 to 2 km; 200 x 300 cells of 0.1 km")
+    assert ax.get_title().startswith("Mesh size: 0.1 to 2 km; 300 x 200 cells of 0.1 km")
     assert "minimum of 3 x 3 blocks" in ax.get_title()
     image = next(a for a in ax.get_children() if isinstance(a, AxesImage))
     shown = np.asarray(image.get_array())

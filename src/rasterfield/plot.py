@@ -68,7 +68,7 @@ def plot_size(path, size: np.ndarray, grid: Grid, coastlines=None, max_pixels: i
     _frame(ax, (xmin, ymin, xmax, ymax), grid.crs, km)
     fig.colorbar(im, ax=ax, shrink=0.8, label="log10 size (km)")
     shown_note = f", minimum of {step} x {step} blocks shown" if step > 1 else ""
-    ax.set_title(title or f"Mesh size: {lo:.3g} to {hi:.3g} km; {grid.ny:,} x {grid.nx:,} cells "
+    ax.set_title(title or f"Mesh size: {lo:.3g} to {hi:.3g} km; {grid.nx:,} x {grid.ny:,} cells "
                           f"of {grid.resolution * km:.3g} km{shown_note}", fontsize=9)
     _save(fig, path, tight=True)
     return fig
@@ -330,7 +330,8 @@ def _graticule(ax, crs, box, km):
             continue
         ax.plot(x * km, y * km, **style)
         k = np.flatnonzero(ok)[np.argmin(y[ok])]
-        ax.text(x[k] * km, y[k] * km, _degrees(m, "EW", step), ha="center", va="bottom", **label)
+        ax.text(x[k] * km, y[k] * km, _degrees(m, "EW", step), **_anchor(x[k], y[k], box, km),
+                **label)
     lons = np.linspace(lon.min(), lon.max(), 400)
     for p in np.arange(math.ceil(lat.min() / step) * step, lat.max() + 1e-9, step):
         if abs(p) >= 90:
@@ -341,7 +342,17 @@ def _graticule(ax, crs, box, km):
             continue
         ax.plot(x * km, y * km, **style)
         k = np.flatnonzero(ok)[np.argmin(x[ok])]
-        ax.text(x[k] * km, y[k] * km, _degrees(p, "NS", step), ha="left", va="center", **label)
+        ax.text(x[k] * km, y[k] * km, _degrees(p, "NS", step), **_anchor(x[k], y[k], box, km),
+                **label)
+
+
+def _anchor(x, y, box, km) -> dict:
+    """Text alignment that keeps a label at (x, y) (CRS units) inside the km ``box``."""
+    xmin, ymin, xmax, ymax = box
+    fx = (x * km - xmin) / (xmax - xmin)
+    fy = (y * km - ymin) / (ymax - ymin)
+    return dict(ha="left" if fx < 0.1 else "right" if fx > 0.9 else "center",
+                va="bottom" if fy < 0.1 else "top" if fy > 0.9 else "center")
 
 
 def _degrees(value, hemispheres, step) -> str:

@@ -85,6 +85,8 @@ def write_pos(path, values, grid, tolerance=0.01, adaptive=True, name="size") ->
         If ``values`` does not fit the grid or holds NaN, infinite or non-positive values, if
         ``tolerance`` is not a finite number >= 0, if ``name`` cannot be stored, or if the view
         would have more quadrangles than gmsh can read.
+    OSError
+        ``ENOSPC``, naming ``path``, when the device fills up (no partial file is left).
 
     Notes
     -----

@@ -56,6 +56,8 @@ def write_structured(path, values, grid) -> dict:
     ValueError
         If ``values`` does not have the grid's shape, holds NaN, infinite or non-positive values,
         or has more nodes than gmsh can count.
+    OSError
+        ``ENOSPC``, naming ``path``, when the device fills up (no partial file is left).
 
     Notes
     -----
