@@ -151,43 +151,48 @@ def _write_min_overviews(tmp, values, land, factors) -> None:
                                                                 and f not in mask_dirs)]
         if missing:
             raise RuntimeError(f"{tmp}: GDAL wrote no overview directory for factors {missing}")
-        for f in factors:
-            rows = f * max(1, _ROWS // f)
+        for f, low, all_land in _min_pyramid(values, land, len(factors)):
             with rasterio.open(f"GTIFF_DIR:{data_dirs[f]}:{tmp}", "r+") as dst:
-                for r in range(0, values.shape[0], rows):
-                    band_land = None if land is None else land[r:r + rows]
-                    low = _block_min(values[r:r + rows], band_land, f)
-                    dst.write(low, 1, window=Window(0, r // f, low.shape[1], low.shape[0]))
-            if land is None:
-                continue
-            with rasterio.open(f"GTIFF_DIR:{mask_dirs[f]}:{tmp}", "r+") as dst:
-                for r in range(0, values.shape[0], rows):
-                    all_land = _block_all(land[r:r + rows], f)
-                    sea = (~all_land).view(np.uint8) * np.uint8(255)
-                    dst.write(sea, 1, window=Window(0, r // f, sea.shape[1], sea.shape[0]))
+                dst.write(low, 1)
+            if land is not None:
+                with rasterio.open(f"GTIFF_DIR:{mask_dirs[f]}:{tmp}", "r+") as dst:
+                    dst.write((~all_land).view(np.uint8) * np.uint8(255), 1)
 
 
-def _pad(a, f, fill):
-    """``a`` padded with ``fill`` on the south and east to whole ``f x f`` blocks, reshaped to
-    ``(rows / f, f, cols / f, f)``."""
-    py, px = -a.shape[0] % f, -a.shape[1] % f
-    if py or px:
-        a = np.pad(a, ((0, py), (0, px)), constant_values=fill)
-    return a.reshape(a.shape[0] // f, f, a.shape[1] // f, f)
+def _min_pyramid(values, land, levels):
+    """Yield ``(f, low, all_land)`` for f = 2, 4, ... 2**levels: the overview of factor ``f``
+    (float32, shape ``ceil(shape / f)``) and where its blocks are all land (None without
+    ``land``). Each level halves the one before (a minimum of minima is the minimum), the first
+    by bands of rows, so the extra memory is about a quarter of the grid's."""
+    ny, nx = values.shape
+    low = np.empty((-(-ny // 2), -(-nx // 2)), np.float32)
+    all_land = None if land is None else np.empty(low.shape, bool)
+    for r in range(0, ny, _ROWS):  # _ROWS is even: each band halves to whole rows
+        v, a = _halve(values[r:r + _ROWS], None if land is None else land[r:r + _ROWS])
+        low[r // 2:r // 2 + v.shape[0]] = v
+        if a is not None:
+            all_land[r // 2:r // 2 + a.shape[0]] = a
+    yield 2, low, all_land
+    for k in range(2, levels + 1):
+        low, all_land = _halve(low, all_land)
+        yield 2 ** k, low, all_land
 
 
-def _block_min(values, land, f) -> np.ndarray:
-    """float32 minimum of each ``f x f`` block: over its sea cells, over all its cells where
-    there is no sea cell (``land`` None: over all cells)."""
+def _halve(values, land):
+    """Minimum of each 2 x 2 block, over its sea cells where it has any (``land`` True = land,
+    cells beyond the edge count as land), and whether the block is all land."""
     v = np.asarray(values, dtype=np.float32)
-    every = np.fmin.reduce(np.fmin.reduce(_pad(v, f, np.inf), axis=3), axis=1)
+    py, px = v.shape[0] % 2, v.shape[1] % 2
+    if py or px:
+        v = np.pad(v, ((0, py), (0, px)), constant_values=np.inf)
+    quads = (v[0::2, 0::2], v[0::2, 1::2], v[1::2, 0::2], v[1::2, 1::2])
+    every = np.minimum(np.minimum(quads[0], quads[1]), np.minimum(quads[2], quads[3]))
     if land is None:
-        return every
-    sea = np.fmin.reduce(np.fmin.reduce(_pad(np.where(land, np.float32(np.nan), v), f, np.nan),
-                                        axis=3), axis=1)
-    return np.where(np.isnan(sea), every, sea)
-
-
-def _block_all(land, f) -> np.ndarray:
-    """Whether every cell of each ``f x f`` block is land (cells beyond the grid count as land)."""
-    return np.logical_and.reduce(np.logical_and.reduce(_pad(land, f, True), axis=3), axis=1)
+        return every, None
+    if py or px:
+        land = np.pad(land, ((0, py), (0, px)), constant_values=True)
+    lq = (land[0::2, 0::2], land[0::2, 1::2], land[1::2, 0::2], land[1::2, 1::2])
+    all_land = lq[0] & lq[1] & lq[2] & lq[3]
+    sea = [np.where(q, np.float32(np.inf), x) for q, x in zip(lq, quads)]
+    sea_min = np.minimum(np.minimum(sea[0], sea[1]), np.minimum(sea[2], sea[3]))
+    return np.where(all_land, every, sea_min), all_land
