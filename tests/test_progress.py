@@ -40,7 +40,7 @@ def test_off_a_terminal_lines_wait_for_the_interval():
 
 def test_on_a_terminal_progress_draws_one_bar_line():
     out = _Terminal()
-    with pg.progress(10, "gmsh 1D", unit="curves", stream=out) as bar:
+    with pg.progress(10, "gmsh 1D", unit="curves", stream=out, delay=0) as bar:
         bar.update(10)
     text = out.getvalue()
     assert text.startswith("\rgmsh 1D: [") and text.endswith("\n")
@@ -48,10 +48,17 @@ def test_on_a_terminal_progress_draws_one_bar_line():
     assert "100% 10/10 curves" in text
 
 
+def test_on_a_terminal_short_work_leaves_no_bar():
+    out = _Terminal()
+    with pg.progress(10, "write size.tif", stream=out, delay=3600) as bar:
+        bar.update(10)
+    assert out.getvalue() == ""
+
+
 def test_quiet_writes_nothing():
     pg.set_quiet(True)
     for out in (io.StringIO(), _Terminal()):
-        with pg.progress(3, "group criterion", stream=out, interval=0) as bar:
+        with pg.progress(3, "group criterion", stream=out, interval=0, delay=0) as bar:
             bar.update(3)
         assert out.getvalue() == ""
 

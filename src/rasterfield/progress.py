@@ -48,11 +48,16 @@ class progress:
         the work ends, if any line was written.
     interval : float, optional
         Seconds between the plain lines (non-terminal streams).
+    delay : float, optional
+        Seconds before a bar first appears on a terminal: work shorter than that leaves no
+        trace, so many small writes do not stack up bars.
     """
 
-    def __init__(self, total, what: str, unit: str = "items", stream=None, interval: float = 5.0):
+    def __init__(self, total, what: str, unit: str = "items", stream=None, interval: float = 5.0,
+                 delay: float = 1.0):
         self.total = int(total) if total else None
         self.what, self.unit, self.interval = what, unit, float(interval)
+        self.delay = float(delay)
         self.stream = sys.stderr if stream is None else stream
         self.quiet = QUIET
         isatty = getattr(self.stream, "isatty", None)
@@ -77,20 +82,26 @@ class progress:
         if self.quiet:
             return
         now = time.monotonic()
-        if now - self._last >= (_REDRAW_S if self.terminal else self.interval):
+        if self.terminal:
+            due = now - self.start >= self.delay and (not self._lines
+                                                      or now - self._last >= _REDRAW_S)
+        else:
+            due = now - self._last >= self.interval
+        if due:
             self._last = now
             self._write(now)
 
     def close(self, failed: bool = False) -> None:
-        """End the bar (a last line when it ran long enough to write any)."""
+        """End the bar: its final state and a newline on a terminal, a last line off one, if
+        anything was drawn at all."""
         if self.quiet:
             return
         elapsed = time.monotonic() - self.start
-        if self.terminal:
+        if self.terminal and self._lines:
             if not failed:
                 self._write(time.monotonic())
             self.stream.write("\n")
-        elif self._lines:
+        elif self._lines and not self.terminal:
             end = "stopped" if failed else "done"
             self.stream.write(f"{self.what}: {end}, {self.done:,} {self.unit} in {elapsed:.0f} s\n")
         self.stream.flush()
@@ -111,7 +122,7 @@ class progress:
         else:
             pct = f"{100 * fraction:.0f}% " if fraction is not None else ""
             self.stream.write(f"{self.what}: {pct}({counts}) after {elapsed:.0f} s{left}\n")
-            self._lines += 1
+        self._lines += 1
         self.stream.flush()
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from pathlib import Path
 
 import numpy as np
 import rasterio
@@ -22,6 +23,7 @@ from rasterio.windows import Window
 from rasterfield.grid import Grid
 from rasterfield.io._atomic import atomic_path
 from rasterfield.io._diskfull import disk_full_error, disk_full_errors, is_disk_full
+from rasterfield.progress import progress
 
 # Rows written per block, so a cropped view of the grid is copied a block at a time.
 _ROWS = 1024
@@ -96,9 +98,11 @@ def write_geotiff(path, values: np.ndarray, grid: Grid, description: str = "", *
                 # Placeholders, built before the values are written so they compress to almost
                 # nothing; _write_min_overviews fills them (rasterio offers no minimum here).
                 dst.build_overviews(factors, Resampling.nearest)
-            for r in range(0, grid.ny, _ROWS):
-                block = np.ascontiguousarray(values[r:r + _ROWS], dtype=np.float32)
-                dst.write(block, 1, window=Window(0, r, grid.nx, block.shape[0]))
+            with progress(grid.ny, f"write {Path(path).name}", unit="rows") as bar:
+                for r in range(0, grid.ny, _ROWS):
+                    block = np.ascontiguousarray(values[r:r + _ROWS], dtype=np.float32)
+                    dst.write(block, 1, window=Window(0, r, grid.nx, block.shape[0]))
+                    bar.update(block.shape[0])
         if factors:
             _write_min_overviews(tmp, values, land, factors)
         if is_disk_full(path):

@@ -35,6 +35,7 @@ import numpy as np
 from rasterfield.io._atomic import atomic_path
 from rasterfield.io._diskfull import disk_full_errors
 from rasterfield.io.structured import check_sizes
+from rasterfield.progress import progress
 
 # gmsh reads the list of SQ doubles with a C int count: 16 doubles per quadrangle.
 _DOUBLES_PER_SQ = 16
@@ -135,13 +136,15 @@ def write_pos(path, values, grid, tolerance=0.01, adaptive=True, name="size") ->
             f.write(header)
             np.array([1], dtype="<i4").tofile(f)
             np.array([0.0], dtype="<f8").tofile(f)
-            for start in range(0, count, _WRITE_CHUNK):
-                stop = min(start + _WRITE_CHUNK, count)
-                if adaptive:
-                    block = (r0[start:stop], r1[start:stop], c0[start:stop], c1[start:stop])
-                else:
-                    block = _uniform_quads(start, stop, nodes.shape[1] - 1)
-                _quad_records(nodes, x, y, *block).tofile(f)
+            with progress(count, f"write {Path(path).name}", unit="quadrangles") as bar:
+                for start in range(0, count, _WRITE_CHUNK):
+                    stop = min(start + _WRITE_CHUNK, count)
+                    if adaptive:
+                        block = (r0[start:stop], r1[start:stop], c0[start:stop], c1[start:stop])
+                    else:
+                        block = _uniform_quads(start, stop, nodes.shape[1] - 1)
+                    _quad_records(nodes, x, y, *block).tofile(f)
+                    bar.update(stop - start)
             f.write(b"\n$EndView\n")
         nbytes = Path(tmp).stat().st_size
     return {"cells": int(count), "grid_cells": int(grid.size), "max_rel_error": float(max_err),

@@ -20,6 +20,7 @@ import numpy as np
 
 from rasterfield.io._atomic import atomic_path
 from rasterfield.io._diskfull import disk_full_errors
+from rasterfield.progress import progress
 
 _HEADER = np.dtype([("origin", "<f8", 3), ("spacing", "<f8", 3), ("counts", "<i4", 3)])
 
@@ -84,12 +85,14 @@ def write_structured(path, values, grid) -> dict:
     with atomic_path(path) as tmp, disk_full_errors(path):
         with open(tmp, "wb") as f:
             header.tofile(f)
-            for c0 in range(0, grid.nx, _BLOCK_COLS):
-                c1 = min(c0 + _BLOCK_COLS, grid.nx)
-                block = buf[: c1 - c0]
-                for r0 in range(0, grid.ny, _TILE_ROWS):
-                    block[:, r0:r0 + _TILE_ROWS] = northwards[r0:r0 + _TILE_ROWS, c0:c1].T
-                block.tofile(f)
+            with progress(grid.nx, f"write {Path(path).name}", unit="columns") as bar:
+                for c0 in range(0, grid.nx, _BLOCK_COLS):
+                    c1 = min(c0 + _BLOCK_COLS, grid.nx)
+                    block = buf[: c1 - c0]
+                    for r0 in range(0, grid.ny, _TILE_ROWS):
+                        block[:, r0:r0 + _TILE_ROWS] = northwards[r0:r0 + _TILE_ROWS, c0:c1].T
+                    block.tofile(f)
+                    bar.update(c1 - c0)
         nbytes = Path(tmp).stat().st_size
     return {"bytes": nbytes}
 
