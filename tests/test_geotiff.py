@@ -117,7 +117,7 @@ def full_disk(tmp_path):
     where = tmp_path / "tiny"
     where.mkdir()
     done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(where)],
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, check=False)
     if done.returncode != 0:
         pytest.skip(f"cannot mount a 1 MiB tmpfs: {done.stderr.strip() or done.returncode}")
     try:

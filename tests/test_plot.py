@@ -49,7 +49,7 @@ def test_importing_and_plotting_never_loads_pyplot(tmp_path):
         assert "matplotlib" in sys.modules
         assert "matplotlib.pyplot" not in sys.modules, "pyplot was imported"
     """)
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=False)
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "s.png").read_bytes()[:8] == PNG
 
@@ -141,7 +141,7 @@ def test_compare_histogram_says_when_it_is_clipped(tmp_path, outlier):
     fig = plot_compare(tmp_path / "compare.png", pts, {"proximity": e}, grid,
                        lattice=grid.shape)
     assert (tmp_path / "compare.png").read_bytes()[:8] == PNG
-    hist = [a for a in fig.axes if a.get_xlabel() == "raster - exact (pixels)"][0]
+    hist = next(a for a in fig.axes if a.get_xlabel() == "raster - exact (pixels)")
     lim = np.percentile(np.abs(e), 99.9)
     assert (np.abs(e).max() > lim) == outlier
     if outlier:

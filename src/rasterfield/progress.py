@@ -66,7 +66,7 @@ class progress:
         self.start = self._last = time.monotonic()
         self._lines = 0
 
-    def __enter__(self) -> "progress":
+    def __enter__(self) -> progress:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
