@@ -1,4 +1,15 @@
-"""Command line: argument parsing only; the work is done by the library functions."""
+"""rasterfield: archipelago mesh size fields (Terwisscha van Scheltinga et al. 2012) on a raster,
+for gmsh.
+
+  rasterfield init COAST.geojson --out config.toml   a commented starter config for a coastline file
+  rasterfield build config.toml --out OUT/           size grid -> size.tif, size.pos, size.structured
+  rasterfield mesh config.toml --out OUT/            gmsh mesh of the sea (reuses the build in OUT/)
+  rasterfield compare config.toml --out OUT/         raster against exact kd-tree fields
+  rasterfield demo                                   the whole pipeline on a bundled coastline
+
+Lengths in a config are in units of the grid CRS (metres for UTM; true metres on the sphere for
+crs = "stereographic"). See the README for every config key.
+"""
 
 from __future__ import annotations
 
@@ -8,61 +19,106 @@ import sys
 from importlib import resources
 from pathlib import Path
 
+from rasterfield import layout
 from rasterfield.coastlines import CoastlineError
 from rasterfield.config import ConfigError, load_config
 from rasterfield.grid import GridError
 from rasterfield.timing import format_timings
 
+CONFIG_HELP = "the TOML config (see the README's config reference; `rasterfield init` writes one)"
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="rasterfield", description=__doc__)
-    parser.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors")
-    sub = parser.add_subparsers(dest="command", required=True)
+
+def _out_dir(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("--out must name a folder (an empty path would write "
+                                         "into the current folder)")
+    return Path(text)
+
+
+def _parser() -> argparse.ArgumentParser:
+    from rasterfield import __version__
+
+    parser = argparse.ArgumentParser(prog="rasterfield", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"rasterfield {__version__}")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="only warnings and errors, no progress")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("init", help="write a commented starter config for a coastline file")
+    p.add_argument("coastfile", type=Path,
+                   help="vector file of coastlines (GeoJSON, Shapefile, GeoPackage, ...)")
+    p.add_argument("--out", type=_out_dir, required=True, help="config file to write (TOML)")
+    p.add_argument("--resolution", type=float,
+                   help="cell size in CRS units (default: about 1000 cells on the long side)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing config")
 
     p = sub.add_parser("build", help="compute the size grid of a config and write its outputs")
-    p.add_argument("config", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("config", type=Path, help=CONFIG_HELP)
+    p.add_argument("--out", type=_out_dir, required=True, help="output folder")
     p.add_argument("--pos-tolerance", type=float, default=0.01,
                    help="relative tolerance of the adaptive size.pos (default 0.01)")
 
     p = sub.add_parser("mesh", help="mesh the sea with gmsh, the size grid as background field")
-    p.add_argument("config", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="output folder (a build there of "
-                   "the same config is reused)")
-    p.add_argument("--background", choices=("pos", "structured", "exact"), default="pos")
+    p.add_argument("config", type=Path, help=CONFIG_HELP)
+    p.add_argument("--out", type=_out_dir, required=True,
+                   help="output folder (a matching build there is reused, else built first)")
+    p.add_argument("--background", choices=("pos", "structured", "exact"), default="pos",
+                   help="size field handed to gmsh: pos = size.pos as a PostView field "
+                        "(default), structured = size.structured as a Structured field (fast), "
+                        "exact = the kd-tree evaluator through a size callback (slow)")
     p.add_argument("--algorithm", choices=("frontal", "delaunay"), default=None,
                    help="gmsh 2D algorithm (default: [mesh] algorithm, else frontal)")
     p.add_argument("--window", type=float, nargs=4, metavar=("XMIN", "YMIN", "XMAX", "YMAX"),
-                   help="zoom of mesh.png (grid CRS)")
+                   help="zoom of mesh.png (grid CRS units)")
+    p.add_argument("--export", default="", metavar="FORMATS",
+                   help="also write model formats, comma-separated: ugrid (mesh.nc), fort14 "
+                        "(fort.14, ADCIRC/SCHISM), 2dm (mesh.2dm, SMS/TUFLOW)")
 
     p = sub.add_parser("compare", help="raster against exact kd-tree fields, in numbers")
-    p.add_argument("config", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("config", type=Path, help=CONFIG_HELP)
+    p.add_argument("--out", type=_out_dir, required=True, help="output folder")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--points", type=int, help="number of random points (default 100000)")
     group.add_argument("--grid-step", type=int, help="every K-th cell centre instead")
 
     p = sub.add_parser("demo", help="the whole pipeline on the bundled Euboea coastline")
-    p.add_argument("--out", type=Path, default=Path("demo"), help="output folder (demo/)")
+    p.add_argument("--out", type=_out_dir, default=Path("demo"), help="output folder (demo/)")
+    return parser
 
-    args = parser.parse_args(argv)
+
+def main(argv=None) -> int:
+    from rasterfield import progress
+    from rasterfield.transaction import FolderBusy
+
+    args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="%(asctime)s %(levelname)s %(message)s", datefmt="%H:%M:%S")
+    progress.set_quiet(args.quiet)
     try:
+        if args.command == "init":
+            from rasterfield.starter import write_starter_config
+
+            path = write_starter_config(args.coastfile, args.out, args.resolution,
+                                        force=args.force)
+            print(f"wrote {path}; build it with: rasterfield build {path} --out OUT/")
+            return 0
         if args.command == "build":
             return _build(args.config, args.out, args.pos_tolerance)
         if args.command == "mesh":
-            return _mesh(args.config, args.out, args.background, args.algorithm, args.window)
+            return _mesh(args.config, args.out, args.background, args.algorithm, args.window,
+                         args.export)
         if args.command == "compare":
             from rasterfield.comparison import format_table, run_compare
 
             print(format_table(run_compare(args.config, args.out, points=args.points,
                                            grid_step=args.grid_step)))
+            print(f"outputs in {args.out}/: {', '.join(layout.COMPARE_FILES)}")
             return 0
         if args.command == "demo":
             with resources.as_file(resources.files("rasterfield") / "data" / "demo.toml") as cfg:
                 return _demo(cfg, args.out)
-    except (ConfigError, GridError, CoastlineError, ValueError, OSError) as exc:
+    except (ConfigError, GridError, CoastlineError, FolderBusy, ValueError, OSError) as exc:
         print(f"rasterfield: error: {exc}", file=sys.stderr)
         return 2
     return 1
@@ -73,15 +129,22 @@ def _build(config_path, out, pos_tolerance) -> int:
 
     report = build(load_config(config_path), out, pos_tolerance=pos_tolerance)
     print(summary(report))
+    written = dict.fromkeys(f.split("/")[0] + ("/" if "/" in f else "")
+                            for f in [*report["manifest"], layout.BUILD_JSON])
+    print(f"outputs in {out}/: {', '.join(written)}")
     return 0
 
 
-def _mesh(config_path, out, background, algorithm, window) -> int:
+def _mesh(config_path, out, background, algorithm, window, export="") -> int:
     from rasterfield.mesh_report import format_report
     from rasterfield.meshing import run_mesh
 
-    print(format_report(run_mesh(config_path, out, background=background, algorithm=algorithm,
-                                 window=window)))
+    report = run_mesh(config_path, out, background=background, algorithm=algorithm,
+                      window=window, export=[e for e in export.split(",") if e.strip()])
+    print(format_report(report))
+    files = [layout.MESH_MSH, layout.MESH_JSON, layout.MESH_PNG] + [
+        layout.EXPORT_FILES[f] for f in report.get("exports", {})]
+    print(f"outputs in {out}/: {', '.join(files)}")
     return 0
 
 

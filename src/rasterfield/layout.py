@@ -17,7 +17,9 @@ CRITERIA_DIR = "criteria"
 MESH_MSH = "mesh.msh"
 MESH_JSON = "mesh.json"
 MESH_PNG = "mesh.png"
-MESH_FILES = (MESH_MSH, MESH_JSON, MESH_PNG)
+EXPORT_FILES = {"ugrid": "mesh.nc", "fort14": "fort.14", "2dm": "mesh.2dm"}
+"""Model formats of ``rasterfield mesh --export`` and their files."""
+MESH_FILES = (MESH_MSH, MESH_JSON, MESH_PNG, *EXPORT_FILES.values())
 COMPARE_JSON = "compare.json"
 COMPARE_PNG = "compare.png"
 COMPARE_FILES = (COMPARE_JSON, COMPARE_PNG)
@@ -58,4 +60,4 @@ def is_build_output(relpath: str) -> bool:
 
 def is_mesh_output(relpath: str) -> bool:
     """Whether a file is one ``mesh`` writes (what a new mesh replaces)."""
-    return relpath in MESH_FILES or relpath.startswith("mesh.")
+    return relpath in MESH_FILES

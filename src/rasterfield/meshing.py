@@ -155,8 +155,11 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
                                               mesh.boundary, grid.crs, depth=depth,
                                               title=f"rasterfield mesh of {config.path.name}")
     with timings.stage("figure"):
-        from rasterfield.plot import plot_mesh
-        plot_mesh(stage / layout.MESH_PNG, mesh.xy, mesh.triangles, grid.crs, geometry, window)
+        from rasterfield.plot import plot_mesh, size_range_km
+
+        plot_mesh(stage / layout.MESH_PNG, mesh.xy, mesh.triangles, grid.crs, geometry, window,
+                  quality=mesh.quality, size_range=size_range_km(size, grid.crs),
+                  title=f"mesh of {config.path.name} ({len(mesh.triangles):,} triangles)")
     report["timings_s"] = timings.stages
     return report
 

@@ -193,6 +193,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     from rasterfield.io.geotiff import write_geotiff
     from rasterfield.io.pos import write_pos
     from rasterfield.io.structured import write_structured
+    from rasterfield.rasterize import land_mask
     from rasterfield.transaction import manifest
 
     folder = Path(folder)
@@ -201,17 +202,19 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     def sink(result: FieldResult):
         with timings.stage(f"write field {result.config.name!r}"):
             write_geotiff(folder / layout.criterion_tif(result.config.name), result.criterion,
-                          grid, f"criterion {result.config.criterion}")
+                          grid, f"criterion {result.config.criterion}", land=land)
             write_geotiff(folder / layout.field_tif(result.config.name), result.size, grid,
-                          "size")
+                          "size", land=land)
 
     timings = Timings()
     inputs = prepare(config, timings)
     grid = inputs.grid
+    # land is masked in the GeoTIFFs (values kept: gmsh interpolates across the coast)
+    land = land_mask(inputs.coastlines, grid) if inputs.coastlines is not None else None
     result = size_grid(config, sink=sink, inputs=inputs, timings=timings)
     size = result.size
     with timings.stage("write size.tif"):
-        write_geotiff(folder / layout.SIZE_TIF, size, grid, "size")
+        write_geotiff(folder / layout.SIZE_TIF, size, grid, "size", land=land)
     with timings.stage("write size.structured"):
         write_structured(folder / layout.SIZE_STRUCTURED, size, grid)
     with timings.stage("write size.pos"):
@@ -219,7 +222,8 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     if plot:
         from rasterfield.plot import plot_size
         with timings.stage("write size.png"):
-            plot_size(folder / layout.SIZE_PNG, size, grid, inputs.coastlines)
+            plot_size(folder / layout.SIZE_PNG, size, grid, inputs.coastlines,
+                      title=f"size field of {config.path.name}")
     report = {
         "config": str(config.path),
         "fingerprint": config.fingerprint(),

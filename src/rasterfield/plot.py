@@ -60,7 +60,7 @@ def plot_size(path, size: np.ndarray, grid: Grid, coastlines=None, max_pixels: i
     fig = _figure(8, 8 * grid.ny / grid.nx + 0.8, 150)
     ax = fig.add_subplot()
     shown = block_reduce(size, (step, step), np.min, cval=np.inf) if step > 1 else size
-    lo, hi = size_range or (float(np.min(size)) * km, float(np.max(size)) * km)
+    lo, hi = size_range or size_range_km(size, grid.crs)
     im = ax.imshow(np.log10(shown * km), extent=(xmin, xmax, ymin, ymax), origin="upper",
                    cmap="viridis", interpolation="nearest", vmin=math.log10(lo),
                    vmax=math.log10(hi))
@@ -239,6 +239,13 @@ def _figure(width, height, dpi):
 def _save(fig, path, tight):
     with atomic_path(path) as tmp, disk_full_errors(path):
         fig.savefig(tmp, format="png", bbox_inches="tight" if tight else None)
+
+
+def size_range_km(size: np.ndarray, crs) -> tuple[float, float]:
+    """The smallest and largest size of a size grid in km: pass it to :func:`plot_size` and
+    :func:`plot_mesh` so that their colours mean the same sizes."""
+    km = _km_per_unit(crs)
+    return float(np.min(size)) * km, float(np.max(size)) * km
 
 
 def _km_per_unit(crs) -> float:

@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from rasterfield.io.boundary import label_boundary, lonlat
-
-FILES = {"ugrid": "mesh.nc", "fort14": "fort.14", "2dm": "mesh.2dm"}
+from rasterfield.layout import EXPORT_FILES as FILES
 
 
 def parse_formats(text: str) -> list[str]:
