@@ -183,8 +183,34 @@ def parse_config(raw: dict, path: Path) -> Config:
     base = path.resolve().parent
     where = str(path)
     _known(raw, {"grid", "coastlines", "sets", "fields", "size", "bathymetry", "mesh"}, where, "")
+    grid = _grid(_table(raw, "grid", where, required=True), where)
+    coastlines = _coastlines(_table(raw, "coastlines", where), where, base) \
+        if "coastlines" in raw else None
+    sets = _sets(_table(raw, "sets", where), where)
+    fields_raw = raw.get("fields")
+    if not isinstance(fields_raw, list) or not fields_raw:
+        raise ConfigError(f"{where}: at least one [[fields]] table is needed")
+    fields = tuple(_field(f, k, where, sets) for k, f in enumerate(fields_raw, 1))
+    names = [f.name for f in fields]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ConfigError(f"{where}: [[fields]] names must be unique: {dupes}")
+    needs = {criteria.of(f).needs for f in fields}
+    if coastlines is None and "coastlines" in needs:
+        raise ConfigError(f"{where}: coastline fields need a [coastlines] table with a path")
+    s = _table(raw, "size", where)
+    _known(s, {"floor", "gradation"}, where, "[size]")
+    size = SizeConfig(floor=_num(s, "floor", where, "[size]", positive=True),
+                      gradation=_num(s, "gradation", where, "[size]", positive=True))
+    bathymetry = _bathymetry(_table(raw, "bathymetry", where), where, base) \
+        if "bathymetry" in raw else None
+    if bathymetry is None and "bathymetry" in needs:
+        raise ConfigError(f"{where}: bathymetry fields need a [bathymetry] table with a path")
+    mesh = _mesh(_table(raw, "mesh", where), where)
+    return Config(path, grid, coastlines, sets, fields, size, bathymetry, mesh, raw)
 
-    g = _table(raw, "grid", where, required=True)
+
+def _grid(g: dict, where: str) -> GridConfig:
     _known(g, {"crs", "bounds", "lonlat_bounds", "centre", "resolution", "halo"}, where,
            "[grid]")
     if ("bounds" in g) == ("lonlat_bounds" in g):
@@ -211,35 +237,37 @@ def parse_config(raw: dict, path: Path) -> Config:
     if grid.crs == "stereographic" and grid.centre is None and grid.lonlat_bounds is None:
         raise ConfigError(f"{where}: [grid]: crs = 'stereographic' needs a centre = [lon, lat] "
                           "or lonlat_bounds to centre the projection on")
+    return grid
 
-    coastlines = None
-    if "coastlines" in raw:
-        c = _table(raw, "coastlines", where)
-        _known(c, {"path", "id", "crs", "layer", "box", "levels"}, where, "[coastlines]")
-        spec = _str(c, "path", where, "[coastlines]", required=True)
-        gshhs = None
-        if spec.startswith("gshhs:"):
-            gshhs = spec.split(":", 1)[1]
-            if gshhs not in ("c", "l", "i", "h", "f"):
-                raise ConfigError(f"{where}: [coastlines]: path = {spec!r}: the GSHHS "
-                                  "resolution must be one of c, l, i, h, f")
-        levels = c.get("levels", [1])
-        if (not isinstance(levels, list) or not levels
-                or not all(isinstance(v, int) and 1 <= v <= 5 for v in levels)):
-            raise ConfigError(f"{where}: [coastlines]: levels must be a list of GSHHS levels "
-                              f"1-5 (1 land, 2 lake, 3 island in lake, 4 pond), got {levels!r}")
-        coastlines = CoastlinesConfig(
-            path=None if gshhs else _path(base, spec),
-            id=_str(c, "id", where, "[coastlines]"),
-            crs=_str(c, "crs", where, "[coastlines]"),
-            layer=_str(c, "layer", where, "[coastlines]"),
-            gshhs=gshhs,
-            box=_box(c, "box", where, "[coastlines]"),
-            levels=tuple(levels),
-        )
 
+def _coastlines(c: dict, where: str, base: Path) -> CoastlinesConfig:
+    _known(c, {"path", "id", "crs", "layer", "box", "levels"}, where, "[coastlines]")
+    spec = _str(c, "path", where, "[coastlines]", required=True)
+    gshhs = None
+    if spec.startswith("gshhs:"):
+        gshhs = spec.split(":", 1)[1]
+        if gshhs not in ("c", "l", "i", "h", "f"):
+            raise ConfigError(f"{where}: [coastlines]: path = {spec!r}: the GSHHS "
+                              "resolution must be one of c, l, i, h, f")
+    levels = c.get("levels", [1])
+    if (not isinstance(levels, list) or not levels
+            or not all(isinstance(v, int) and 1 <= v <= 5 for v in levels)):
+        raise ConfigError(f"{where}: [coastlines]: levels must be a list of GSHHS levels "
+                          f"1-5 (1 land, 2 lake, 3 island in lake, 4 pond), got {levels!r}")
+    return CoastlinesConfig(
+        path=None if gshhs else _path(base, spec),
+        id=_str(c, "id", where, "[coastlines]"),
+        crs=_str(c, "crs", where, "[coastlines]"),
+        layer=_str(c, "layer", where, "[coastlines]"),
+        gshhs=gshhs,
+        box=_box(c, "box", where, "[coastlines]"),
+        levels=tuple(levels),
+    )
+
+
+def _sets(table: dict, where: str) -> dict[str, SetConfig]:
     sets = {}
-    for name, s in _table(raw, "sets", where).items():
+    for name, s in table.items():
         sec = f"[sets.{name}]"
         if not isinstance(s, dict):
             raise ConfigError(f"{where}: {sec} must be a table")
@@ -251,46 +279,27 @@ def parse_config(raw: dict, path: Path) -> Config:
             raise ConfigError(f"{where}: {sec} ids must be a non-empty list of coastline ids")
         sets[name] = SetConfig(name, tuple(str(i) for i in ids) if ids is not None else None,
                                _box(s, "within", where, sec))
+    return sets
 
-    fields_raw = raw.get("fields")
-    if not isinstance(fields_raw, list) or not fields_raw:
-        raise ConfigError(f"{where}: at least one [[fields]] table is needed")
-    fields = tuple(_field(f, k, where, sets) for k, f in enumerate(fields_raw, 1))
-    names = [f.name for f in fields]
-    dupes = sorted({n for n in names if names.count(n) > 1})
-    if dupes:
-        raise ConfigError(f"{where}: [[fields]] names must be unique: {dupes}")
-    needs = {f.name: criteria.of(f).needs for f in fields}
-    if coastlines is None and "coastlines" in needs.values():
-        raise ConfigError(f"{where}: coastline fields need a [coastlines] table with a path")
 
-    s = _table(raw, "size", where)
-    _known(s, {"floor", "gradation"}, where, "[size]")
-    size = SizeConfig(floor=_num(s, "floor", where, "[size]", positive=True),
-                      gradation=_num(s, "gradation", where, "[size]", positive=True))
+def _bathymetry(b: dict, where: str, base: Path) -> dict:
+    b = dict(b)
+    _known(b, {"path", "positive", "resampling", "dry_depth"}, where, "[bathymetry]")
+    b["path"] = _path(base, _str(b, "path", where, "[bathymetry]", required=True))
+    for key, choices in _bathymetry_choices().items():
+        _str(b, key, where, "[bathymetry]", choices=choices)
+    _num(b, "dry_depth", where, "[bathymetry]", minimum=0.0)
+    return b
 
-    bathymetry = None
-    if "bathymetry" in raw:
-        b = dict(_table(raw, "bathymetry", where))
-        _known(b, {"path", "positive", "resampling", "dry_depth"}, where, "[bathymetry]")
-        b["path"] = _path(base, _str(b, "path", where, "[bathymetry]", required=True))
-        for key, choices in _bathymetry_choices().items():
-            _str(b, key, where, "[bathymetry]", choices=choices)
-        _num(b, "dry_depth", where, "[bathymetry]", minimum=0.0)
-        bathymetry = b
-    if bathymetry is None and "bathymetry" in needs.values():
-        raise ConfigError(f"{where}: bathymetry fields need a [bathymetry] table with a path")
-    m = _table(raw, "mesh", where)
+
+def _mesh(m: dict, where: str) -> MeshConfig:
     _known(m, {"bounds", "algorithm", "min_island_area", "coarsen"}, where, "[mesh]")
-    algorithm = m.get("algorithm", "frontal")
-    if algorithm not in ("frontal", "delaunay"):
-        raise ConfigError(f"{where}: [mesh]: algorithm must be 'frontal' or 'delaunay', "
-                          f"got {algorithm!r}")
-    mesh = MeshConfig(bounds=_box(m, "bounds", where, "[mesh]"), algorithm=algorithm,
-                      min_island_area=_num(m, "min_island_area", where, "[mesh]", minimum=0.0),
-                      coarsen=_num(m, "coarsen", where, "[mesh]", minimum=0.0) if "coarsen" in m
-                      else 0.5)
-    return Config(path, grid, coastlines, sets, fields, size, bathymetry, mesh, raw)
+    return MeshConfig(
+        bounds=_box(m, "bounds", where, "[mesh]"),
+        algorithm=_str(m, "algorithm", where, "[mesh]", choices=("frontal", "delaunay"))
+        or "frontal",
+        min_island_area=_num(m, "min_island_area", where, "[mesh]", minimum=0.0),
+        coarsen=_num(m, "coarsen", where, "[mesh]", minimum=0.0) if "coarsen" in m else 0.5)
 
 
 def _field(f, k, where, sets) -> FieldConfig:
