@@ -1,8 +1,14 @@
+import os
+import subprocess
+import sys
+
+import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 from scipy import ndimage, spatial
 
+from rasterfield import _fh
 from rasterfield.distance import distance, nearest_distinct, nearest_point
 from rasterfield.grid import Grid
 
@@ -48,6 +54,59 @@ def test_nearest_point_index_is_a_nearest_source():
     ref = ndimage.distance_transform_edt(~mask)
     np.testing.assert_allclose(via_index, ref, atol=1e-5)
     np.testing.assert_allclose(d, ref, atol=1e-4)
+
+
+def sparse_mask_with_empty_column_blocks(shape, seed):
+    """~0.2% sources, none in a band of columns wider than a column block, so whole blocks of
+    the column pass see no source, and every row's envelope spans several blocks."""
+    mask = np.random.default_rng(seed).random(shape) < 0.002
+    mask[:, 300:300 + 2 * _fh._BLOCK] = False
+    mask[shape[0] // 2, 0] = True
+    return mask
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_distance_split_into_column_and_row_blocks_matches_scipy_edt(threads, monkeypatch):
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", threads)
+    mask = sparse_mask_with_empty_column_blocks((413, 1300), threads)
+    ref = ndimage.distance_transform_edt(~mask)
+    got = distance(mask, grid_of(mask.shape))
+    np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-4)
+
+
+@pytest.mark.parametrize("threads", [1, 3])
+def test_nearest_point_split_into_blocks_is_a_nearest_source(threads, monkeypatch):
+    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", threads)
+    mask = sparse_mask_with_empty_column_blocks((301, 1100), 7 + threads)
+    d, index = nearest_point(mask, grid_of(mask.shape))
+    rows, cols = np.indices(mask.shape)
+    assert mask.ravel()[index.ravel()].all()
+    via_index = np.hypot(index // mask.shape[1] - rows, index % mask.shape[1] - cols)
+    ref = ndimage.distance_transform_edt(~mask)
+    np.testing.assert_allclose(via_index, ref, atol=1e-5)
+    np.testing.assert_allclose(d, ref, atol=1e-4)
+
+
+def test_distance_of_non_contiguous_non_bool_mask_matches_scipy_edt():
+    mask = np.random.default_rng(5).random((90, 300)) < 0.01
+    ref = ndimage.distance_transform_edt(~mask.T)
+    got = distance(mask.astype(np.uint8).T, grid_of(mask.T.shape))  # a Fortran-order view
+    np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-4)
+
+
+def test_each_kernel_compiles_one_specialisation_for_distances_and_features():
+    mask = np.random.default_rng(6).random((40, 50)) < 0.05
+    distance(mask, grid_of(mask.shape))
+    nearest_point(mask[:, ::2], grid_of((40, 25)))
+    distance(mask.astype(np.int8).T, grid_of((50, 40)))
+    assert len(_fh._column_pass.signatures) == 1
+    assert len(_fh._row_pass.signatures) == 1
+
+
+def test_import_rasterfield_does_not_import_the_numba_transform():
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    code = "import sys, rasterfield; assert 'rasterfield._fh' not in sys.modules, 'imported'"
+    subprocess.run([sys.executable, "-c", code], check=True, env=env)
 
 
 def brute_force_distinct(labels):

@@ -2,54 +2,73 @@
 
 P. Felzenszwalb and D. Huttenlocher, "Distance Transforms of Sampled Functions", Theory of
 Computing 8 (2012). A column pass finds the nearest source in each column; a row pass takes the
-lower envelope of the parabolas ``(q - p)^2 + g(p)^2``. Both passes run in parallel with numba.
-Checked against ``scipy.ndimage.distance_transform_edt`` in ``tests/test_distance.py``.
+lower envelope of the parabolas ``(q - p)^2 + g(p)^2``. Checked against
+``scipy.ndimage.distance_transform_edt`` in ``tests/test_distance.py``.
+
+Why the kernels look like this (measured on the 2-core VM of the README, numba 0.68):
+
+- They are plain ``nogil`` kernels over a range of columns (column pass) or rows (row pass),
+  run side by side on blocks by a thread pool, not ``parallel=True`` kernels. A pip install
+  cannot fill numba's cache, so the first run compiles them: ``parallel=True`` took 2.4 s to
+  compile (1.6 s column pass, 0.9 s row pass), these take 0.65 s (0.33 s, 0.32 s), on top of the
+  0.2-0.3 s every first numba call pays, cached or not. Warm, both run a 5000^2 grid with 1%
+  sources in 0.31 s, and 0.35-0.50 s with the feature transform (noisy on a shared machine).
+- ``want_rows`` / ``want_feat`` are run-time flags, and :func:`edt` hands the kernels one
+  layout and dtype, so each kernel compiles exactly one specialisation whether or not the
+  features are asked for (int64 indices, past 2**31 cells, add a second).
+- Importing this module imports numba; :mod:`rasterfield.distance` imports it on first use, so
+  commands that compute no distance compile nothing here.
+- Compiling in a background thread while inputs are read was not adopted: numba compiles under
+  one global lock, mostly in Python holding the GIL, and a build reads its inputs in 0.03-0.1 s
+  before its first transform, so there is little to overlap with.
 """
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numba as nb
 import numpy as np
 
-_BLOCK = 256  # columns walked together by one thread in the column pass, so rows are read in order
+_BLOCK = 256  # columns walked together by one task in the column pass, so rows are read in order
+_ROW_TASKS_PER_THREAD = 4  # row blocks per thread, so one thread slowed by other work holds up little
 _NONE = 1e30  # squared distance standing for "no source in this column"
 
 
-@nb.njit(parallel=True, cache=True)
-def _column_pass(mask, dist, row_of, want_rows):
+@nb.njit(nogil=True, cache=True)
+def _column_pass(mask, dist, row_of, want_rows, j0, j1):
+    """Columns ``j0:j1``: distance (in rows) to the nearest source above or below, and its row."""
     ny, nx = mask.shape
     far = ny + nx + 1
-    for b in nb.prange((nx + _BLOCK - 1) // _BLOCK):
-        j0 = b * _BLOCK
-        j1 = min(nx, j0 + _BLOCK)
-        last = np.full(j1 - j0, -far, np.int64)
-        for i in range(ny):
-            for j in range(j0, j1):
-                if mask[i, j]:
-                    last[j - j0] = i
-                dist[i, j] = i - last[j - j0]
+    last = np.full(j1 - j0, -far, np.int64)
+    for i in range(ny):
+        for j in range(j0, j1):
+            if mask[i, j]:
+                last[j - j0] = i
+            dist[i, j] = i - last[j - j0]
+            if want_rows:
+                row_of[i, j] = last[j - j0]
+    last[:] = ny + far
+    for i in range(ny - 1, -1, -1):
+        for j in range(j0, j1):
+            if mask[i, j]:
+                last[j - j0] = i
+            if last[j - j0] - i < dist[i, j]:
+                dist[i, j] = last[j - j0] - i
                 if want_rows:
                     row_of[i, j] = last[j - j0]
-        last[:] = ny + far
-        for i in range(ny - 1, -1, -1):
-            for j in range(j0, j1):
-                if mask[i, j]:
-                    last[j - j0] = i
-                if last[j - j0] - i < dist[i, j]:
-                    dist[i, j] = last[j - j0] - i
-                    if want_rows:
-                        row_of[i, j] = last[j - j0]
 
 
-@nb.njit(parallel=True, cache=True)
-def _row_pass(dist, feat, want_feat):
+@nb.njit(nogil=True, cache=True)
+def _row_pass(dist, feat, want_feat, i0, i1):
+    """Rows ``i0:i1``: lower envelope of the column distances, in place; flat nearest index."""
     ny, nx = dist.shape
     far = ny + nx + 1
-    for i in nb.prange(ny):
-        f = np.empty(nx, np.float64)
-        r = np.empty(nx, np.int64)
-        v = np.empty(nx, np.int64)
-        z = np.empty(nx + 1, np.float64)
+    f = np.empty(nx, np.float64)
+    r = np.empty(nx, np.int64)
+    v = np.empty(nx, np.int64)
+    z = np.empty(nx + 1, np.float64)
+    for i in range(i0, i1):
         for j in range(nx):
             g = dist[i, j]
             f[j] = g * g if g < far else _NONE
@@ -91,18 +110,50 @@ def _row_pass(dist, feat, want_feat):
                     feat[i, q] = -1
 
 
+def _blocks(n: int, size: int) -> list[tuple[int, int]]:
+    """``[(start, stop), ...]`` covering ``range(n)`` in pieces of at most ``size``."""
+    return [(a, min(n, a + size)) for a in range(0, n, size)]
+
+
+def _run(pool, kernel, args, blocks) -> None:
+    """``kernel(*args, start, stop)`` for every block: on the pool's threads, which the nogil
+    kernels keep busy at once, or in this thread when there is a single block."""
+    if len(blocks) == 1:
+        kernel(*args, *blocks[0])
+        return
+    # list() waits for every block and re-raises the first exception of any of them
+    list(pool.map(lambda block: kernel(*args, *block), blocks))
+
+
 def edt(mask: np.ndarray, features: bool = False):
     """Distance in pixels from every cell to the nearest True cell of ``mask``.
 
-    Returns ``dist`` (float32, inf where ``mask`` has no True cell) and, with ``features``, the
-    flat index (int32, or int64 past 2**31 cells; -1 where none) of the nearest True cell.
-    Extra memory: the outputs only (4 B/cell, 8 with features).
+    Parameters
+    ----------
+    mask : array of shape (ny, nx)
+        Source cells (converted to a C-contiguous bool array if it is not one).
+    features : bool
+        Also return the nearest source cell of every cell.
+
+    Returns
+    -------
+    dist : float32 array (ny, nx)
+        Pixels; ``inf`` everywhere when ``mask`` has no True cell.
+    index : int32 array (ny, nx), only with ``features``
+        Flat index of a nearest True cell (int64 past 2**31 cells); -1 where there is none.
+
+    Extra memory: the outputs only (4 B/cell, 8 with features), plus O(nx) per thread. Runs on
+    ``numba.config.NUMBA_NUM_THREADS`` threads (the ``NUMBA_NUM_THREADS`` environment variable).
     """
     mask = np.ascontiguousarray(mask, dtype=np.bool_)
     dist = np.empty(mask.shape, np.float32)
     index = np.int32 if mask.size < 2**31 else np.int64
     feat = np.empty(mask.shape if features else (1, 1), index)
     if mask.size:
-        _column_pass(mask, dist, feat, features)
-        _row_pass(dist, feat, features)
+        ny, nx = mask.shape
+        threads = nb.config.NUMBA_NUM_THREADS
+        rows = -(-ny // (threads * _ROW_TASKS_PER_THREAD))
+        with ThreadPoolExecutor(threads) as pool:
+            _run(pool, _column_pass, (mask, dist, feat, features), _blocks(nx, _BLOCK))
+            _run(pool, _row_pass, (dist, feat, features), _blocks(ny, rows))
     return (dist, feat) if features else dist

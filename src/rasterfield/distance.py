@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from rasterfield._fh import edt
 from rasterfield.grid import Grid, apply_scale
 
 
@@ -30,6 +29,9 @@ def distance(mask: np.ndarray, grid: Grid) -> np.ndarray:
     float32 array of ``grid.shape``; ``inf`` everywhere when ``mask`` is empty.
     Extra peak memory: the output only (4 B/cell).
     """
+    # imported here, not at the top: _fh imports numba, which `import rasterfield` should not pay
+    from rasterfield._fh import edt
+
     d = edt(mask)
     d *= np.float32(grid.resolution)
     return apply_scale(d, grid, -1)
@@ -42,6 +44,8 @@ def nearest_point(mask: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray]
     into ``grid.shape``, -1 where ``mask`` is empty. This is the feature transform that the
     alternative width (Eq. 14) needs.
     """
+    from rasterfield._fh import edt
+
     d, index = edt(mask, features=True)
     d *= np.float32(grid.resolution)
     return apply_scale(d, grid, -1), index
@@ -80,6 +84,8 @@ def nearest_distinct(labels: np.ndarray, grid: Grid, shared_index=None, shared_l
     info : dict
         ``colours`` (number used) and ``coastlines`` (number with cells).
     """
+    from rasterfield._fh import edt
+
     if shared_index is None:
         shared_index = np.empty(0, np.int64)
         shared_label = np.empty(0, np.int32)
