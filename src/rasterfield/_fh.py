@@ -5,22 +5,25 @@ Computing 8 (2012). A column pass finds the nearest source in each column; a row
 lower envelope of the parabolas ``(q - p)^2 + g(p)^2``. Checked against
 ``scipy.ndimage.distance_transform_edt`` in ``tests/test_distance.py``.
 
-Why the kernels look like this (measured on the 2-core VM of the README, numba 0.68):
+Why the kernels look like this (measured on the 2-core VM of the README, numba 0.68, each
+figure a fresh process with an empty ``NUMBA_CACHE_DIR``):
 
-- They are plain ``nogil`` kernels over a range of columns (column pass) or rows (row pass),
-  run side by side on blocks by a thread pool, not ``parallel=True`` kernels. A pip install
-  cannot fill numba's cache, so the first run compiles them: ``parallel=True`` took 2.4 s to
-  compile (1.6 s column pass, 0.9 s row pass), these take 0.65 s (0.33 s, 0.32 s), on top of the
-  0.2-0.3 s every first numba call pays, cached or not. Warm, both run a 5000^2 grid with 1%
-  sources in 0.31 s, and 0.35-0.50 s with the feature transform (noisy on a shared machine).
-- ``want_rows`` / ``want_feat`` are run-time flags, and :func:`edt` hands the kernels one
-  layout and dtype, so each kernel compiles exactly one specialisation whether or not the
-  features are asked for (int64 indices, past 2**31 cells, add a second).
+- A pip install cannot fill numba's cache, so a fresh install's first transform compiles the
+  kernels. They are plain ``nogil`` kernels over a range of columns (column pass) or of rows
+  (row pass), run side by side on blocks by a thread pool, not ``parallel=True`` kernels:
+  ``parallel=True`` took 2.4 s to compile (1.6 s column pass, 0.9 s row pass), these take
+  0.65 s (0.33 s, 0.32 s), on top of the 0.2-0.3 s that numba's first call in a process pays,
+  cache or not. Warm, both run a 5000^2 grid with 1% sources in 0.31 s.
+- ``want_rows`` / ``want_feat`` are run-time flags and :func:`edt` hands the kernels one layout
+  and dtype, so each kernel compiles one specialisation, with or without the features (int64
+  indices, past 2**31 cells, add a second). Explicit signatures would add nothing but eager
+  compilation at import.
+- Tried and not adopted: one kernel doing both passes (1.00 s against 1.06 s for the first
+  call, within noise); ``error_model="numpy"`` (no faster to compile or run); ``NUMBA_OPT=1``
+  (0.08 s less, a global setting); compiling in a background thread while the CLI imports its
+  modules (ready no sooner: numba compiles under one lock, mostly in Python holding the GIL).
 - Importing this module imports numba; :mod:`rasterfield.distance` imports it on first use, so
-  commands that compute no distance compile nothing here.
-- Compiling in a background thread while inputs are read was not adopted: numba compiles under
-  one global lock, mostly in Python holding the GIL, and a build reads its inputs in 0.03-0.1 s
-  before its first transform, so there is little to overlap with.
+  ``import rasterfield`` and commands that compute no distance compile and import nothing here.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import numba as nb
 import numpy as np
 
 _BLOCK = 256  # columns walked together by one task in the column pass, so rows are read in order
-_ROW_TASKS_PER_THREAD = 4  # row blocks per thread, so one thread slowed by other work holds up little
+_ROW_TASKS_PER_THREAD = 4  # row blocks per thread: a thread slowed by other work holds up less
 _NONE = 1e30  # squared distance standing for "no source in this column"
 
 

@@ -7,6 +7,12 @@ never grows faster than ``rate``, and is within 2.7% of the exact cone envelope'
 passes suffice on a rectangle: the straight chain of steps from y to x uses the two mask
 directions that bracket it, and can be reordered into forward steps then backward steps that
 stay inside the bounding box of x and y.
+
+One small serial kernel: each cell reads cells the same pass has just written, so the scan cannot
+be split into blocks for threads. It compiles only when a config asks for gradation
+(:func:`rasterfield.sizefield.gradation` imports this module on first use): about 0.25 s on a
+fresh install's first run (measured with an empty ``NUMBA_CACHE_DIR``, against 0.2 s for the
+first call with a warm cache, most of which is numba setting itself up).
 """
 
 from __future__ import annotations
