@@ -67,7 +67,7 @@ def sparse_mask_with_empty_column_blocks(shape, seed):
 
 @pytest.mark.parametrize("threads", [1, 2, 3])
 def test_distance_split_into_column_and_row_blocks_matches_scipy_edt(threads, monkeypatch):
-    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", threads)
+    monkeypatch.setattr(numba, "get_num_threads", lambda: threads)
     mask = sparse_mask_with_empty_column_blocks((413, 1300), threads)
     ref = ndimage.distance_transform_edt(~mask)
     got = distance(mask, grid_of(mask.shape))
@@ -76,7 +76,7 @@ def test_distance_split_into_column_and_row_blocks_matches_scipy_edt(threads, mo
 
 @pytest.mark.parametrize("threads", [1, 3])
 def test_nearest_point_split_into_blocks_is_a_nearest_source(threads, monkeypatch):
-    monkeypatch.setattr(numba.config, "NUMBA_NUM_THREADS", threads)
+    monkeypatch.setattr(numba, "get_num_threads", lambda: threads)
     mask = sparse_mask_with_empty_column_blocks((301, 1100), 7 + threads)
     d, index = nearest_point(mask, grid_of(mask.shape))
     rows, cols = np.indices(mask.shape)

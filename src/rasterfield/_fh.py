@@ -146,7 +146,7 @@ def edt(mask: np.ndarray, features: bool = False):
         Flat index of a nearest True cell (int64 past 2**31 cells); -1 where there is none.
 
     Extra memory: the outputs only (4 B/cell, 8 with features), plus O(nx) per thread. Runs on
-    ``numba.config.NUMBA_NUM_THREADS`` threads (the ``NUMBA_NUM_THREADS`` environment variable).
+    ``numba.get_num_threads()`` threads (``NUMBA_NUM_THREADS``, ``numba.set_num_threads``).
     """
     mask = np.ascontiguousarray(mask, dtype=np.bool_)
     dist = np.empty(mask.shape, np.float32)
@@ -154,7 +154,7 @@ def edt(mask: np.ndarray, features: bool = False):
     feat = np.empty(mask.shape if features else (1, 1), index)
     if mask.size:
         ny, nx = mask.shape
-        threads = nb.config.NUMBA_NUM_THREADS
+        threads = nb.get_num_threads()
         rows = -(-ny // (threads * _ROW_TASKS_PER_THREAD))
         with ThreadPoolExecutor(threads) as pool:
             _run(pool, _column_pass, (mask, dist, feat, features), _blocks(nx, _BLOCK))
