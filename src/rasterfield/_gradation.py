@@ -10,9 +10,9 @@ stay inside the bounding box of x and y.
 
 One small serial kernel: each cell reads cells the same pass has just written, so the scan cannot
 be split into blocks for threads. It compiles only when a config asks for gradation
-(:func:`rasterfield.sizefield.gradation` imports this module on first use): about 0.25 s on a
-fresh install's first run (measured with an empty ``NUMBA_CACHE_DIR``, against 0.2 s for the
-first call with a warm cache, most of which is numba setting itself up).
+(:func:`rasterfield.sizefield.gradation` imports this module on first use). Its first call in a
+process took 0.45 s with an empty ``NUMBA_CACHE_DIR`` (a fresh install) and 0.2 s with a warm
+cache, numba setting itself up: 0.25 s of compiling, too little to be worth reshaping.
 """
 
 from __future__ import annotations
