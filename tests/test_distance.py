@@ -103,6 +103,11 @@ def test_each_kernel_compiles_one_specialisation_for_distances_and_features():
     assert len(_fh._row_pass.signatures) == 1
 
 
+def test_distance_of_a_3d_mask_is_refused_with_its_shape():
+    with pytest.raises(ValueError, match=r"2D mask, not one of shape \(2, 3, 4\)"):
+        _fh.edt(np.zeros((2, 3, 4), bool))
+
+
 def test_import_rasterfield_does_not_import_the_numba_transform():
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
     code = "import sys, rasterfield; assert 'rasterfield._fh' not in sys.modules, 'imported'"

@@ -149,6 +149,8 @@ def edt(mask: np.ndarray, features: bool = False):
     ``numba.get_num_threads()`` threads (``NUMBA_NUM_THREADS``, ``numba.set_num_threads``).
     """
     mask = np.ascontiguousarray(mask, dtype=np.bool_)
+    if mask.ndim != 2:
+        raise ValueError(f"the distance transform needs a 2D mask, not one of shape {mask.shape}")
     dist = np.empty(mask.shape, np.float32)
     index = np.int32 if mask.size < 2**31 else np.int64
     feat = np.empty(mask.shape if features else (1, 1), index)
