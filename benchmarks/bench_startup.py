@@ -5,8 +5,9 @@ first call of each numba kernel in a fresh process, cold and warm, to show where
 goes.
 
 Target (issue 10): cold <= 2x warm for `rasterfield demo`. Each repeat takes a new empty
-``NUMBA_CACHE_DIR`` and a new output folder per run; the table gives the fastest of the repeats
-(the machine is shared, and the fastest run is the one least disturbed by other work).
+``NUMBA_CACHE_DIR`` and a new output folder per run; the table gives the smallest reading of the
+repeats (the machine is shared: the fastest run is the one least disturbed by other work), wall
+and CPU time apart. CPU time (user + system, both cores) moves less with other work.
 
     python benchmarks/bench_startup.py [--repeats 2]
 """
@@ -59,24 +60,24 @@ def run(args, cache: Path) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
-def kernel_first_call(code: str, cache: Path) -> float:
+def kernel_first_call(code: str, cache: Path) -> tuple[float]:
     """Seconds of a kernel's first call in a fresh process (compiling it, or loading the cache)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
     out = subprocess.run([sys.executable, "-c", "import time\n" + code.strip()
                           + "\nprint(time.perf_counter() - t)"],
                          check=True, env=env, capture_output=True, text=True)
-    return float(out.stdout.split()[-1])
+    return (float(out.stdout.split()[-1]),)
 
 
 def cold_and_warm(measure, repeats: int):
-    """Fastest cold (empty cache) and warm (the cache the cold run filled) of ``measure(cache,
-    tag)`` over ``repeats`` fresh caches (tuples compare by their first item, the wall time)."""
+    """Smallest cold (empty cache) and warm (the cache the cold run filled) readings of
+    ``measure(cache, tag)``, a tuple of seconds, over ``repeats`` fresh caches, item by item."""
     cold, warm = [], []
     for r in range(repeats):
         with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
             cold.append(measure(Path(cache), f"cold{r}"))
             warm.append(measure(Path(cache), f"warm{r}"))
-    return min(cold), min(warm)
+    return tuple(map(min, zip(*cold))), tuple(map(min, zip(*warm)))
 
 
 def main():
@@ -102,8 +103,8 @@ def main():
                          f"{cold[0] / warm[0]:.2f}x{target}",
                          f"{cold[1]:.2f} / {warm[1]:.2f} ({cold[1] / warm[1]:.2f}x)"])
         for name, code in KERNELS.items():
-            cold, warm = cold_and_warm(lambda cache, tag, code=code: kernel_first_call(code, cache),
-                                       args.repeats)
+            (cold,), (warm,) = cold_and_warm(
+                lambda cache, tag, code=code: kernel_first_call(code, cache), args.repeats)
             rows.append([f"first call: {name}", f"{cold:.2f}", f"{warm:.2f}",
                          f"{cold - warm:+.2f} s compiling", ""])
         empty = Path(tmp) / "no-cache-needed"
