@@ -23,6 +23,7 @@ import numpy as np
 import shapely
 from scipy import ndimage
 
+from rasterfield.coastclean import CORNER_ANGLE, coast_moved, remove_thin_features
 from rasterfield.grid import Grid
 
 ISLAND_FACTOR = 4.0
@@ -93,6 +94,15 @@ class SeaGeometry:
     close : list of dict
         Pairs of coast pieces closer than the local size (Sec. 2.3): ``names`` (two tuples),
         ``x``, ``y`` (middle of the shortest gap), ``gap``, ``size``.
+    corner_angle : float or None
+        Corners sharper than this (degrees) were cut and features thinner than the local size
+        removed; None: no such treatment.
+    removed : list of dict
+        The features removed (and necks of land left), largest first, see
+        :func:`rasterfield.coastclean.remove_thin_features`.
+    moved : dict
+        How far the meshed coast lies from the coast as read, outside removed features and
+        dropped islands, see :func:`rasterfield.coastclean.coast_moved`.
     """
 
     bounds: tuple[float, float, float, float]
@@ -106,6 +116,9 @@ class SeaGeometry:
     repaired: list[str] = field(default_factory=list)
     points_added: int = 0
     close: list[dict] = field(default_factory=list)
+    corner_angle: float | None = CORNER_ANGLE
+    removed: list[dict] = field(default_factory=list)
+    moved: dict = field(default_factory=dict)
 
     def ring_xy(self, ring: list[int]) -> np.ndarray:
         """Closed coordinate array of a ring (first point repeated last)."""
@@ -136,7 +149,22 @@ class SeaGeometry:
             "coast_points_added": self.points_added,
             "coarsening_reduced_for": self.repaired,
             "close_coastlines": self.close,
+            "thin_features": _removed_summary(self.removed, self.corner_angle),
+            "coast_moved": {**self.moved, "tolerance_relative": self.coarsen},
         }
+
+
+def _removed_summary(removed: list[dict], corner_angle) -> dict:
+    """Counts by kind, the largest removed feature and the first few, for the report."""
+    done = [f for f in removed if f["removed"]]
+    return {
+        "corner_angle_deg": corner_angle,
+        "water_removed": sum(f["kind"] == "water" for f in done),
+        "land_removed": sum(f["kind"] == "land" for f in done),
+        "land_necks_left": sum(f["kind"] == "neck" for f in removed),
+        "largest": done[0] if done else None,
+        "first": removed[:20],
+    }
 
 
 def sample_size(size: np.ndarray, grid: Grid, x, y) -> np.ndarray:
@@ -149,7 +177,8 @@ def sample_size(size: np.ndarray, grid: Grid, x, y) -> np.ndarray:
 
 
 def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
-                 min_island_area: float | None = None, coarsen: float = 0.5) -> SeaGeometry:
+                 min_island_area: float | None = None, coarsen: float = 0.5,
+                 straits=(), corner_angle: float | None = CORNER_ANGLE) -> SeaGeometry:
     """The sea of the mesh domain, checked and coarsened.
 
     Parameters
@@ -166,6 +195,13 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         ISLAND_FACTOR times the square of the smallest size along their coast.
     coarsen : float
         Successive coastline points closer than ``coarsen * size`` collapse (0: none).
+    straits : sequence of (indices, indices)
+        Coastline sets whose water between them is never removed
+        (:func:`rasterfield.coastclean.strait_sides` of the config).
+    corner_angle : float or None
+        Features thinner than the local size and corners sharper than this (degrees) are
+        removed before coarsening (:func:`rasterfield.coastclean.remove_thin_features`);
+        None: no such treatment.
 
     Raises
     ------
@@ -174,7 +210,15 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         domain, the domain holds no sea, or rings cross or touch even without coarsening.
     """
     bounds = _domain(bounds, grid)
-    sea = sea_polygons(coastlines, bounds)
+    sea_in = sea_polygons(coastlines, bounds)
+    sea, removed = sea_in, []
+
+    def size_at(x, y):
+        return sample_size(size, grid, x, y)
+
+    if corner_angle is not None:
+        sea, removed = remove_thin_features(sea_in, size_at, bounds, coastlines, straits,
+                                            corner_angle)
     polys, islands_kept, islands_dropped, lakes_dropped = drop_small(
         sea, size, grid, bounds, min_island_area)
     if not polys:
@@ -185,9 +229,23 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     repaired = coarsen_pieces(pieces, surfaces, size, grid, coarsen)
     added = densify_pieces(pieces, size, grid)
     geometry = SeaGeometry(bounds, pieces, surfaces, islands_kept, islands_dropped, lakes_dropped,
-                           min_island_area, coarsen, repaired, added)
+                           min_island_area, coarsen, repaired, added, corner_angle=corner_angle,
+                           removed=removed)
     geometry.close = close_coastlines(geometry, size, grid)
+    # what the mesh leaves out on purpose (removed features, dropped islands and lakes) is
+    # not the coast moving
+    left_out = shapely.symmetric_difference(sea_in, shapely.MultiPolygon(polys))
+    geometry.moved = coast_moved(_coast_of(sea_in, bounds), _linestrings(
+        [p.xy for p in pieces if p.kind == "coast"]) if any(p.kind == "coast" for p in pieces)
+        else shapely.LineString(), left_out, size_at, grid.resolution / 2)
     return geometry
+
+
+def _coast_of(sea, bounds) -> shapely.Geometry:
+    """The sea's boundary without the domain edge (the coast as read)."""
+    edge = shapely.buffer(shapely.box(*bounds).exterior, 1e-9 * max(bounds[2] - bounds[0],
+                                                                    bounds[3] - bounds[1]))
+    return shapely.difference(shapely.boundary(sea), edge)
 
 
 def _domain(bounds, grid: Grid) -> tuple[float, float, float, float]:
@@ -328,8 +386,22 @@ def _runs(xy, on_edge, pieces) -> list[int]:
     starts = np.append(change - shift, n)
     for a, b in zip(starts[:-1], starts[1:]):
         part = ring[a:b + 1]
-        pieces.append(Piece("open" if edge[a] else "coast", part, points_in=len(part)))
+        kind = "open" if edge[a] else "coast"
+        if kind == "open":
+            part = _straighten(part)
+        pieces.append(Piece(kind, part, points_in=len(part)))
     return list(range(first, len(pieces)))
+
+
+def _straighten(xy: np.ndarray) -> np.ndarray:
+    """An open piece with only its ends and the domain corners it turns round: every point of it
+    becomes a gmsh point, hence a mesh node, and a node left a few metres from where the coast
+    meets the domain edge (where a land polygon was clipped) made a sliver there."""
+    d = np.diff(xy, axis=0)
+    # a point stays where the piece turns: the domain edge changes from x = const to y = const
+    turn = (np.abs(d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0])
+            > 1e-12 * (np.abs(d[:-1]).sum(1) * np.abs(d[1:]).sum(1)))
+    return xy[np.concatenate([[True], turn, [True]])]
 
 
 def _name_pieces(pieces, coastlines, bounds) -> None:

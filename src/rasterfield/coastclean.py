@@ -1,0 +1,283 @@
+"""Coastline features a triangle mesh cannot resolve, removed before meshing (the coarsening of
+the paper's Sec. 2.1, generalised from points to features). gmsh-free: shapely on the sea polygon.
+
+Every sliver of the project's meshes sat at the coast, on one of two kinds of feature:
+
+- a feature thinner than the local size s: a spike of land, a narrow inlet, the neck of a bay,
+  two rocks nearly touching. The 1D mesh puts nodes on both sides closer than s, and the
+  triangles between them are flat;
+- a corner sharper than about 30 degrees (between two coasts, or a coast and the domain edge):
+  the 1D mesh leaves there a boundary angle that no 2D mesher can fill with good triangles.
+
+Both are found by morphology with a mitred buffer of radius r = s / 2. The opening of the sea
+(erode by r, dilate back) removes every part of the water narrower than 2 r = s; the closing
+(dilate, erode back) every part of the land narrower than s. With mitre joins both give back
+every other corner unchanged, up to the mitre limit: a corner sharper than ``corner_angle``
+comes back bevelled, that is, cut. Each connected part that an opening or closing removes is a
+candidate, and it is removed only when
+
+- the size all along it is at least 2 r (the feature is thinner than its own local size); the
+  radii are taken in steps of ``RADIUS_STEP`` from the smallest size on the coast up, so every
+  place gets the radius of its own size;
+- it is not water between the two sides of a strait or island group that a field refines
+  (``straits``): there the size is small because of the strait, and a strait is never closed;
+- it is not a neck of land (a part that the closing cuts in two or more places): removing it
+  would open a channel through the land. Such necks are counted and left.
+
+Everywhere else the coast comes back as it was, to the buffer's own rounding (GEOS simplifies
+its input by 1% of the radius), so the coast outside removed features moves by the coarsening
+alone: by less than ``coarsen`` times the local size (:func:`coast_moved` measures it).
+
+Lengths in CRS units, areas in CRS units squared.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+
+CORNER_ANGLE = 30.0
+"""Sea or land corners sharper than this (degrees) are cut."""
+
+RADIUS_STEP = 2 ** 0.5
+"""Ratio between successive opening radii, the last being half the largest size on the coast:
+a feature narrower than s is removed if it is narrower than s / sqrt(2), and narrower than s
+where s is the largest size on the coast (each radius costs four buffers of the whole sea)."""
+
+NOISE = 0.02
+"""Parts thinner than this times the radius are the buffer's own rounding, not features."""
+
+
+def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
+                         corner_angle: float = CORNER_ANGLE) -> tuple[shapely.Geometry, list]:
+    """The sea without the features thinner than the local size and without sharp corners.
+
+    Parameters
+    ----------
+    sea : shapely Polygon or MultiPolygon
+        The sea inside the mesh domain (CRS units).
+    size_at : callable
+        ``size_at(x, y) -> ndarray``: the size field at points (CRS units), arrays of equal shape.
+    bounds : (xmin, ymin, xmax, ymax)
+        The mesh domain: the result is clipped to it, and its edge is the open boundary.
+    coastlines : rasterfield.coastlines.Coastlines, optional
+        Names the coastlines each removed feature touches, and is needed for ``straits``.
+    straits : sequence of (indices, indices)
+        Pairs of coastline sets (positions in ``coastlines``) a strait or group field refines:
+        water touching one coastline of each side is never removed. A group field is one pair
+        of its set with itself, and then needs two *different* coastlines of the set.
+    corner_angle : float
+        Corners sharper than this (degrees), on the sea or the land side, are cut.
+
+    Returns
+    -------
+    sea : shapely Polygon or MultiPolygon
+    removed : list of dict
+        One per feature removed or left, largest first: ``kind`` (``"water"``: the sea there
+        became land; ``"land"``: the land became sea; ``"neck"``: a neck of land, left),
+        ``x``, ``y`` (a point in it), ``area``, ``extent`` (how far the coast moved there: the
+        largest distance from the feature's coast to the new coast), ``size`` (the smallest
+        size on it), ``radius`` (the opening radius that found it), ``removed`` (bool) and
+        ``names`` (coastlines it touches).
+    """
+    xy = shapely.get_coordinates(shapely.boundary(sea))
+    eps = 1e-9 * max(bounds[2] - bounds[0], bounds[3] - bounds[1])
+    on_edge = ((np.abs(xy[:, 0] - bounds[0]) <= eps) | (np.abs(xy[:, 0] - bounds[2]) <= eps)
+               | (np.abs(xy[:, 1] - bounds[1]) <= eps) | (np.abs(xy[:, 1] - bounds[3]) <= eps))
+    coast_size = size_at(xy[~on_edge, 0], xy[~on_edge, 1])
+    if not len(coast_size):
+        return sea, []
+    mitre = 1.0 / math.sin(math.radians(corner_angle) / 2)
+    box = shapely.box(*bounds)
+    tree = shapely.STRtree(coastlines.lines) if coastlines is not None and len(coastlines) else None
+    protected = [(set(np.asarray(a).tolist()), set(np.asarray(b).tolist())) for a, b in straits]
+    found = []
+    lo, top = float(np.min(coast_size)) / 2, float(np.max(coast_size)) / 2
+    steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
+    for r in np.append(lo * RADIUS_STEP ** np.arange(steps), top):
+        for kind in ("water", "land"):
+            sea, parts = _treat(sea, float(r), kind, mitre, box, size_at, tree, protected,
+                                coastlines)
+            found += parts
+    found.sort(key=lambda f: -f["extent"])
+    return sea, found
+
+
+def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
+    """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed."""
+    join = {"join_style": "mitre", "mitre_limit": mitre}
+    if kind == "water":
+        morphed = shapely.buffer(shapely.buffer(sea, -r, **join), r, **join)
+        changed = shapely.difference(sea, morphed)
+    else:
+        # the land beyond the domain edge is not known: close the sea inside a margin of water
+        # around the box, so that the domain edge is no land to close against
+        wide = shapely.union(sea, shapely.difference(shapely.box(*_grow(box.bounds, 4 * r)), box))
+        morphed = shapely.intersection(
+            shapely.buffer(shapely.buffer(wide, r, **join), -r, **join), box)
+        changed = shapely.difference(morphed, sea)
+    parts = _features(changed, r)
+    if not len(parts):
+        return sea, []
+    # smallest size on each part (its vertices and a point inside)
+    rep = shapely.point_on_surface(parts)
+    xy, which = shapely.get_coordinates(parts, return_index=True)
+    xy = np.vstack([xy, shapely.get_coordinates(rep)])
+    which = np.concatenate([which, np.arange(len(parts))])
+    smallest = np.full(len(parts), np.inf)
+    np.minimum.at(smallest, which, size_at(xy[:, 0], xy[:, 1]))
+    # a feature as wide as its own size is one a mesh resolves
+    small = 2 * r <= smallest * (1 + 1e-9)
+    parts, rep, smallest = parts[small], rep[small], smallest[small]
+    edge = _segments(shapely.boundary(sea))
+    edge_tree = shapely.STRtree(edge)
+    out, accept = [], []
+    for part, p, s in zip(parts, rep, smallest):
+        touched = _touched(part, tree, r)
+        if kind == "water" and _is_strait(touched, protected):
+            continue
+        on_coast, ring_xy = _old_coast(part, edge_tree, r)
+        cuts = _runs(~on_coast)
+        # a neck of land is cut twice: removing it would open a channel through the land
+        neck = kind == "land" and cuts >= 2
+        names = [coastlines.ids[k] for k in sorted(touched)] if coastlines is not None else []
+        out.append({"kind": "neck" if neck else kind, "x": p.x, "y": p.y,
+                    "area": part.area, "extent": _extent(ring_xy, on_coast, p), "size": float(s),
+                    "radius": r, "removed": not neck, "names": names})
+        if not neck:
+            accept.append(part)
+    if not accept:
+        return sea, out
+    gone = shapely.union_all(accept)
+    sea = shapely.difference(sea, gone) if kind == "water" else shapely.union(sea, gone)
+    # overlay leaves zero-area scraps where the part's edges ran along the sea's
+    sea = shapely.MultiPolygon([p for p in shapely.get_parts(shapely.make_valid(sea))
+                                if isinstance(p, shapely.Polygon) and p.area > 0])
+    return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out
+
+
+def _grow(bounds, d):
+    return bounds[0] - d, bounds[1] - d, bounds[2] + d, bounds[3] + d
+
+
+def _features(changed, r) -> np.ndarray:
+    """The parts of an opening's or closing's change that are features, not scraps of the
+    buffer's rounding along the coast (thinner than NOISE * r)."""
+    parts = shapely.get_parts(changed)
+    parts = parts[shapely.area(parts) > 0]
+    # a part's mean thickness is about 2 area / perimeter: a cheap first sieve
+    parts = parts[2 * shapely.area(parts) > NOISE * r * shapely.length(parts)]
+    return parts[~shapely.is_empty(shapely.buffer(parts, -NOISE * r / 2))]
+
+
+def _touched(part, tree, r) -> set:
+    if tree is None:
+        return set()
+    return set(tree.query(part, predicate="dwithin", distance=NOISE * r).tolist())
+
+
+def _is_strait(touched: set, protected) -> bool:
+    """Whether water touching these coastlines lies between the two sides of a refined strait
+    (or between two different coastlines of a refined group)."""
+    return any((touched & a) and (touched & b) and len(touched & (a | b)) >= 2
+               for a, b in protected)
+
+
+def _old_coast(part, edge_tree, r):
+    """The boundary of a part sampled at r / 8, and which samples lie on the sea's boundary
+    before the change (the old coast; the others are on the cut lines, the new coast)."""
+    ring = shapely.segmentize(shapely.get_exterior_ring(part), r / 8)
+    xy = shapely.get_coordinates(ring)[:-1]
+    _, d = edge_tree.query_nearest(shapely.points(xy), return_distance=True, all_matches=False)
+    return d <= NOISE * r / 2, xy
+
+
+def _runs(flags: np.ndarray) -> int:
+    """Number of runs of True in a closed (cyclic) sequence."""
+    if flags.all():
+        return 1 if len(flags) else 0
+    return int((flags & ~np.roll(flags, 1)).sum())
+
+
+def _extent(xy, on_coast, rep) -> float:
+    """How far the coast moves where a part goes: the largest distance from its old coast to its
+    cut lines; for a part removed whole (an island, a lake), from its coast to a point in it
+    (CRS units)."""
+    old = xy[on_coast]
+    if not len(old):
+        return 0.0
+    new = xy[~on_coast] if (~on_coast).any() else shapely.get_coordinates(rep)
+    return float(np.sqrt(((old[:, None, :] - new[None, :, :]) ** 2).sum(-1)).min(axis=1).max())
+
+
+def strait_sides(config, inputs) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The pairs of coastline sets whose water :func:`remove_thin_features` must keep: port and
+    starboard of every strait field, and the set of every group field with itself.
+
+    Parameters
+    ----------
+    config : rasterfield.config.Config
+    inputs : rasterfield.build.Inputs
+        Its ``sets`` map a set name to coastline positions.
+    """
+    out = []
+    for f in config.fields:
+        if f.criterion == "strait":
+            out.append((np.asarray(inputs.sets[f.port]), np.asarray(inputs.sets[f.starboard])))
+        elif f.criterion == "group":
+            members = np.asarray(inputs.sets[f.set])
+            out.append((members, members))
+    return out
+
+
+def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
+    """How far the coast moved between two versions, outside removed features: the Hausdorff
+    distance between the two coasts, relative to the local size.
+
+    Parameters
+    ----------
+    before, after : shapely geometry
+        The coast as read and the coast meshed (lines, CRS units).
+    removed : shapely geometry or None
+        The removed features (polygons): points of either coast within them (the cut lines of
+        the new coast run along their edges) are left out.
+    size_at : callable
+        ``size_at(x, y) -> ndarray``, the size field (CRS units).
+    spacing : float
+        Both coasts are sampled at least this finely (CRS units).
+
+    Returns
+    -------
+    dict
+        ``max_relative`` (the largest distance over the local size at that point), ``max`` (the
+        largest distance, CRS units), ``x``, ``y`` (where the relative one is), ``points`` (how
+        many were compared).
+    """
+    worst = {"max_relative": 0.0, "max": 0.0, "x": None, "y": None, "points": 0}
+    for a, b in ((before, after), (after, before)):
+        xy = shapely.get_coordinates(shapely.segmentize(a, spacing))
+        pts = shapely.points(xy)
+        if removed is not None and not removed.is_empty:
+            keep = ~shapely.dwithin(removed, pts, 1e-6 * spacing)
+            xy, pts = xy[keep], pts[keep]
+        if not len(xy):
+            continue
+        segments = _segments(b)
+        tree = shapely.STRtree(segments)
+        _, d = tree.query_nearest(pts, return_distance=True, all_matches=False)
+        rel = d / size_at(xy[:, 0], xy[:, 1])
+        k = int(np.argmax(rel))
+        worst["points"] += len(xy)
+        worst["max"] = max(worst["max"], float(d.max()))
+        if rel[k] >= worst["max_relative"]:
+            worst.update(max_relative=float(rel[k]), x=float(xy[k, 0]), y=float(xy[k, 1]))
+    return worst
+
+
+def _segments(lines) -> np.ndarray:
+    """Every straight segment of a (multi)line geometry, as shapely LineStrings."""
+    xy, part = shapely.get_coordinates(shapely.get_parts(lines), return_index=True)
+    same = part[:-1] == part[1:]
+    return shapely.linestrings(np.stack([xy[:-1][same], xy[1:][same]], axis=1))
