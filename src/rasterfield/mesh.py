@@ -49,11 +49,13 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from rasterfield import build as _build
+from rasterfield.coastclean import strait_sides
 from rasterfield.config import Config, load_config
 from rasterfield.geometry import SeaGeometry, sample_size, sea_geometry
 from rasterfield.grid import Grid
 from rasterfield.io._atomic import atomic_path
 from rasterfield.io.geotiff import read_geotiff
+from rasterfield.quality import quality_report
 
 log = logging.getLogger(__name__)
 
@@ -108,6 +110,7 @@ class Mesh:
     boundary_piece: np.ndarray
     warnings: list = field(default_factory=list)
     refinement: dict = field(default_factory=dict)
+    slivers: dict = field(default_factory=dict)
 
     def edges(self) -> np.ndarray:
         """Unique edges (e, 2) of the triangles, as node index pairs (smaller first)."""
@@ -165,7 +168,8 @@ def run_mesh(config_path, out_dir, background: str = "pos", algorithm: str | Non
     with timings.stage("geometry"):
         inputs = _build.prepare(config)
         geometry = sea_geometry(inputs.coastlines, size, grid, config.mesh.bounds,
-                                config.mesh.min_island_area, config.mesh.coarsen)
+                                config.mesh.min_island_area, config.mesh.coarsen,
+                                straits=strait_sides(config, inputs))  # issue 13: straits kept
     for c in geometry.close[:5]:
         log.warning("coastlines %s and %s are %.4g apart at x=%.6g, y=%.6g, where the size is "
                     "%.4g: their 1D meshes may cross (a strait or group field there resolves it)",
@@ -189,6 +193,7 @@ def run_mesh(config_path, out_dir, background: str = "pos", algorithm: str | Non
             "nodes": int(len(mesh.xy)),
             "triangles": int(len(mesh.triangles)),
             "quality_gamma": _quality(mesh.quality),
+            "slivers": mesh.slivers,  # issue 13: before / after gmsh's optimisation
             "size_conformity": size_conformity(mesh.xy, edges, size, grid),
             "elements_across": elements_across(config, inputs, out_dir, geometry, mesh, edges,
                                                size, grid),
@@ -342,7 +347,15 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                                      exact)
         with timings.stage("2D"):
             _generate(gmsh, 2, exact)
+        # issue 13: Relocate2D raised the demo's mean gamma 0.962 -> 0.967 in 0.25 s (Laplace2D
+        # 0.965 in 0.68 s); neither moves boundary nodes, so neither mends a coastal sliver
+        meshed = _read_mesh(gmsh, curve_piece, geometry)
+        with timings.stage("optimise"):
+            gmsh.model.mesh.optimize("Relocate2D")
         mesh = _read_mesh(gmsh, curve_piece, geometry)
+        if len(mesh.triangles):
+            mesh.slivers = {"meshed": quality_report(meshed.xy, meshed.triangles),
+                            "optimised": quality_report(mesh.xy, mesh.triangles)}
         mesh.refinement = refinement
         if not len(mesh.triangles):
             raise MeshError("gmsh made no triangles: " + "; ".join(mesh.warnings[-3:]))
