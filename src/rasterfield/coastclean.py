@@ -82,15 +82,13 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
         size on it), ``radius`` (the opening radius that found it), ``removed`` (bool) and
         ``names`` (coastlines it touches).
     """
-    xy = shapely.get_coordinates(shapely.boundary(sea))
-    eps = 1e-9 * max(bounds[2] - bounds[0], bounds[3] - bounds[1])
-    on_edge = ((np.abs(xy[:, 0] - bounds[0]) <= eps) | (np.abs(xy[:, 0] - bounds[2]) <= eps)
-               | (np.abs(xy[:, 1] - bounds[1]) <= eps) | (np.abs(xy[:, 1] - bounds[3]) <= eps))
-    coast_size = size_at(xy[~on_edge, 0], xy[~on_edge, 1])
-    if not len(coast_size):
-        return sea, []
-    mitre = 1.0 / math.sin(math.radians(corner_angle) / 2)
     box = shapely.box(*bounds)
+    coast = shapely.difference(shapely.boundary(sea), box.exterior)
+    xy = shapely.get_coordinates(coast)
+    if not len(xy):
+        return sea, []
+    coast_size = size_at(xy[:, 0], xy[:, 1])
+    mitre = 1.0 / math.sin(math.radians(corner_angle) / 2)
     tree = shapely.STRtree(coastlines.lines) if coastlines is not None and len(coastlines) else None
     protected = [(set(np.asarray(a).tolist()), set(np.asarray(b).tolist())) for a, b in straits]
     found = []
@@ -112,11 +110,10 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
         morphed = shapely.buffer(shapely.buffer(sea, -r, **join), r, **join)
         changed = shapely.difference(sea, morphed)
     else:
-        # the land beyond the domain edge is not known: close the sea inside a margin of water
-        # around the box, so that the domain edge is no land to close against
-        wide = shapely.union(sea, shapely.difference(shapely.box(*_grow(box.bounds, 4 * r)), box))
+        # beyond the domain edge counts as land, as for the opening: a corner of water filled
+        # at the edge by the opening is then no spike of land for the closing to reopen
         morphed = shapely.intersection(
-            shapely.buffer(shapely.buffer(wide, r, **join), -r, **join), box)
+            shapely.buffer(shapely.buffer(sea, r, **join), -r, **join), box)
         changed = shapely.difference(morphed, sea)
     parts = _features(changed, r)
     if not len(parts):
@@ -150,16 +147,16 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
             accept.append(part)
     if not accept:
         return sea, out
-    gone = shapely.union_all(accept)
-    sea = shapely.difference(sea, gone) if kind == "water" else shapely.union(sea, gone)
+    # grown by NOISE * r: the buffers simplify their input by 1% of r, so a part's edge along
+    # the old coast is up to that far off it, and the overlay would leave a needle of sea
+    # between them (one of 0.8 m by 300 m at a corner cut at the domain edge)
+    gone = shapely.buffer(shapely.union_all(accept), NOISE * r, quad_segs=2)
+    sea = (shapely.difference(sea, gone) if kind == "water"
+           else shapely.intersection(shapely.union(sea, gone), box))
     # overlay leaves zero-area scraps where the part's edges ran along the sea's
     sea = shapely.MultiPolygon([p for p in shapely.get_parts(shapely.make_valid(sea))
                                 if isinstance(p, shapely.Polygon) and p.area > 0])
     return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out
-
-
-def _grow(bounds, d):
-    return bounds[0] - d, bounds[1] - d, bounds[2] + d, bounds[3] + d
 
 
 def _features(changed, r) -> np.ndarray:
