@@ -55,7 +55,8 @@ def test_spike_neck_and_sharp_corners_are_removed_and_the_rest_is_untouched():
     assert shapely.intersection(sea, BAY).area == pytest.approx(BAY.area, rel=1e-3)
     # the cape's tip is cut where it is sharper than the limit (15.2 against 30 degrees): at
     # y = 5000 - 100 (1 / sin 7.6 - 1 / sin 15) = 4630, a width of 99 m; the cape stays below
-    assert shapely.intersection(sea, shapely.box(7900, 4650, 8100, 5000)).area == 200 * 350
+    assert shapely.intersection(sea, shapely.box(7900, 4650, 8100, 5000)).area == pytest.approx(
+        200 * 350)
     assert shapely.intersection(sea, shapely.box(7990, 4000, 8010, 4600)).area == 0
     # the 16.7 degree sea wedge at the domain edge is filled where it is thinner than the size
     assert shapely.intersection(sea, shapely.box(0, 2000, 50, 2100)).area < 1e-6

@@ -147,10 +147,17 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
             accept.append(part)
     if not accept:
         return sea, out
-    # grown by NOISE * r: the buffers simplify their input by 1% of r, so a part's edge along
-    # the old coast is up to that far off it, and the overlay would leave a needle of sea
-    # between them (one of 0.8 m by 300 m at a corner cut at the domain edge)
-    gone = shapely.buffer(shapely.union_all(accept), NOISE * r, quad_segs=2)
+    # The buffers simplify their input by 1% of r, so a part's edge along the old coast is up
+    # to that far off it. Hence each part is first opened by NOISE * r, which takes off the
+    # strips of that rounding it drags along (one ran 1.4 km along the demo's domain edge and
+    # moved it), with mitres that keep its sharpest tips (those are what it cuts off); then
+    # grown by as much, so that no needle of sea is left between its edge and the old coast
+    # (one of 0.8 m by 300 m was, at a corner cut at the domain edge).
+    sharp = {"join_style": "mitre", "mitre_limit": 100.0}
+    gone = shapely.buffer(shapely.buffer(shapely.buffer(np.array(accept, dtype=object),
+                                                        -NOISE * r, **sharp), NOISE * r, **sharp),
+                          NOISE * r, quad_segs=2)
+    gone = shapely.union_all(gone)
     sea = (shapely.difference(sea, gone) if kind == "water"
            else shapely.intersection(shapely.union(sea, gone), box))
     # overlay leaves zero-area scraps where the part's edges ran along the sea's
