@@ -89,8 +89,9 @@ def test_coarsening_that_would_cross_a_neighbour_is_reduced_and_named(grid):
     # a narrow bay with a rock in its mouth: gamma = 500 would cut the bay off across the rock
     main = shapely.box(-5000, -5000, 15000, 4000).difference(shapely.box(4850, 3700, 5150, 4000))
     rock = shapely.box(4900, 3800, 5100, 4100)
+    # (corner_angle=None: the thin-feature treatment would close the bay, rock and all)
     geo = sea_geometry(coasts([main, rock], ["main", "rock"]), flat(grid, 1000.0), grid,
-                       min_island_area=0.0)
+                       min_island_area=0.0, corner_angle=None)
     assert set(geo.repaired) >= {"main"}
     poly = geo.polygons()
     assert poly.is_valid
@@ -128,7 +129,9 @@ def test_coastlines_closer_than_the_local_size_are_named_with_the_place(grid):
     a = shapely.box(3000, 3000, 4950, 7000)
     b = shapely.box(5000, 3000, 7000, 7000)  # 50 apart along x = 4950..5000
     c = shapely.Point(5000, 9000).buffer(400, 32)
-    geo = sea_geometry(coasts([a, b, c], ["west", "east", "far"]), flat(grid, 200.0), grid)
+    # (corner_angle=None: the thin-feature treatment would close the 50 m gap)
+    geo = sea_geometry(coasts([a, b, c], ["west", "east", "far"]), flat(grid, 200.0), grid,
+                       corner_angle=None)
     assert len(geo.close) == 1
     pair = geo.close[0]
     assert sorted(n for names in pair["names"] for n in names) == ["east", "west"]
@@ -154,7 +157,8 @@ def test_densified_coasts_keep_their_shape_with_points_at_most_the_spacing_apart
     # a square island given by its corners, 60 m from a second one, at size 400
     a = shapely.box(2000, 2000, 4000, 4000)
     b = shapely.box(4060, 2500, 6000, 3500)
-    geo = sea_geometry(coasts([a, b], ["a", "b"]), flat(grid, 400.0), grid, coarsen=0.0)
+    geo = sea_geometry(coasts([a, b], ["a", "b"]), flat(grid, 400.0), grid, coarsen=0.0,
+                       corner_angle=None)
     assert geo.points_added > 0
     for piece, land in zip([p for p in geo.pieces if p.kind == "coast"], [a, b]):
         ring = shapely.LinearRing(piece.xy)
@@ -166,3 +170,32 @@ def test_densified_coasts_keep_their_shape_with_points_at_most_the_spacing_apart
         gap = shapely.distance(shapely.points(mid), other.exterior)
         near = gap < 400
         assert near.any() and (step[near] <= gap[near] / 2 + 1e-9).all()
+
+
+def test_close_coastlines_not_in_a_strait_are_joined_and_the_coast_moves_within_tolerance(grid):
+    # the 50 m gap of the test above, under a size of 200: water thinner than the size goes
+    a = shapely.box(3000, 3000, 4950, 7000)
+    b = shapely.box(5000, 3000, 7000, 7000)
+    geo = sea_geometry(coasts([a, b], ["west", "east"]), flat(grid, 200.0), grid)
+    assert geo.close == []
+    assert geo.polygons().area == pytest.approx(1e8 - shapely.box(3000, 3000, 7000, 7000).area,
+                                                rel=1e-6)
+    (joined,) = [f for f in geo.removed if f["removed"]]
+    assert joined["kind"] == "water" and joined["names"] == ["east", "west"]
+    assert joined["area"] == pytest.approx(50 * 4000, rel=1e-3)
+    # the rest of the coast is where it was (the corners of the joined block, 90 degrees,
+    # come back exactly), and the measure says so
+    assert geo.moved["max_relative"] < 0.05
+    assert geo.summary()["thin_features"]["water_removed"] == 1
+
+
+def test_open_pieces_keep_only_their_ends_and_the_domain_corners(grid):
+    # a land polygon clipped at the domain edge leaves points on it: they are not mesh nodes
+    land = shapely.Polygon([(3000, -500), (3000, 20), (3500, 200), (4000, 20), (4000, -500)])
+    geo = sea_geometry(coasts([land], ["cape"]), flat(grid, 200.0), grid, coarsen=0.0,
+                       corner_angle=None)
+    (edge,) = [p for p in geo.pieces if p.kind == "open"]
+    xmin, ymin, xmax, ymax = grid.bounds
+    corners = {(xmin, ymin), (xmin, ymax), (xmax, ymin), (xmax, ymax)}
+    inner = {tuple(xy) for xy in edge.xy[1:-1]}
+    assert inner == corners

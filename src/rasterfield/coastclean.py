@@ -139,7 +139,7 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
         cuts = _runs(~on_coast)
         # a neck of land is cut twice: removing it would open a channel through the land
         neck = kind == "land" and cuts >= 2
-        names = [coastlines.ids[k] for k in sorted(touched)] if coastlines is not None else []
+        names = sorted(coastlines.ids[k] for k in touched) if coastlines is not None else []
         out.append({"kind": "neck" if neck else kind, "x": p.x, "y": p.y,
                     "area": part.area, "extent": _extent(ring_xy, on_coast, p), "size": float(s),
                     "radius": r, "removed": not neck, "names": names})
