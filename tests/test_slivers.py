@@ -75,11 +75,8 @@ def test_spike_neck_and_sharp_corners_are_removed_and_the_rest_is_untouched():
 def test_sea_corners_sharper_than_the_limit_are_cut_on_the_mesh_boundary():
     land = [mainland(), ISLAND]
     sea, _ = remove_thin_features(sea_of(land), size_at(S), DOMAIN)
-    xy = np.vstack([shapely.get_coordinates(r) for r in
-                    shapely.get_rings(shapely.get_parts(sea))])
-    rings = shapely.get_rings(shapely.get_parts(sea))
     smallest = 180.0
-    for ring in rings:
+    for ring in shapely.get_rings(shapely.get_parts(sea)):
         xy = shapely.get_coordinates(ring)[:-1]
         # interior angles at every vertex, from the triangles (previous, vertex, next)
         n = len(xy)
@@ -95,10 +92,10 @@ def test_a_strait_between_refined_coasts_is_kept_though_thinner_than_the_size():
     south = shapely.box(-1000, -1000, 11000, 2000)
     coasts = _as_coastlines(np.array([south, north], dtype=object), ["s", "n"], "test")
     sea = sea_of([south, north])
-    closed, found = remove_thin_features(sea, size_at(S), DOMAIN, coasts)
+    closed, _ = remove_thin_features(sea, size_at(S), DOMAIN, coasts)
     assert closed.is_empty or closed.area < 1e-6 * sea.area
-    kept, found = remove_thin_features(sea, size_at(S), DOMAIN, coasts,
-                                       straits=[(np.array([0]), np.array([1]))])
+    kept, _ = remove_thin_features(sea, size_at(S), DOMAIN, coasts,
+                                   straits=[(np.array([0]), np.array([1]))])
     assert kept.area == pytest.approx(sea.area)
 
 

@@ -97,7 +97,7 @@ def quality_report(xy: np.ndarray, triangles: np.ndarray, threshold: float = SLI
     order = order[gamma[order] < threshold]
     centre = np.asarray(xy, np.float64)[triangles[order]].mean(axis=1)
     return {
-        "triangles": int(len(triangles)),
+        "triangles": len(triangles),
         "min_gamma": float(gamma.min()),
         "mean_gamma": float(gamma.mean()),
         "p5_gamma": float(np.percentile(gamma, 5)),
