@@ -4,6 +4,7 @@ physical groups, refusals."""
 from __future__ import annotations
 
 import json
+from functools import partial
 from importlib import resources
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from scipy.sparse import csgraph
 from rasterfield.coastlines import _as_coastlines
 from rasterfield.geometry import GeometryError, Piece, SeaGeometry, sea_geometry
 from rasterfield.grid import Grid
+from rasterfield import mesh as mesh_module
 from rasterfield.io.structured import write_structured
 from rasterfield.mesh import (
     MeshError,
@@ -215,7 +217,9 @@ def test_crossing_boundary_meshes_are_refused_naming_the_coastlines(tmp_path):
 def test_sea_geometry_densifies_coasts_so_the_same_cape_and_rock_mesh(tmp_path):
     grid, size, cape, rock = cape_and_rock(tmp_path)
     land = np.array([shapely.Polygon(cape), shapely.Polygon(rock)], dtype=object)
-    geometry = sea_geometry(_as_coastlines(land, ["cape", "rock"], "test"), size, grid)
+    # (corner_angle=None: the thin-feature treatment would join the rock to the cape)
+    geometry = sea_geometry(_as_coastlines(land, ["cape", "rock"], "test"), size, grid,
+                            corner_angle=None)
     assert geometry.close and geometry.points_added > 0
     mesh = mesh_sea(geometry, size, grid, tmp_path / "mesh.msh", background="structured",
                     files=tmp_path)
@@ -251,7 +255,7 @@ def test_demo_is_meshed_with_its_strait_and_group_reported(tmp_path):
     assert set(groups) == {"coast", "open", "sea"} and len(tri) == report["triangles"]
 
 
-def rock_in_bay(tmp_path, background):
+def rock_in_bay(tmp_path, background, monkeypatch):
     """A round bay of radius 2 km with a round rock 70 m off its shore, under a uniform size of
     3500 (the gap is 0.02 x size): the bay's 1D edges, chords of its arc, cut through the rock
     (refused before the refinement)."""
@@ -268,13 +272,16 @@ def rock_in_bay(tmp_path, background):
         {"path": "bay.gpkg", "id": "name"}, {},
         [{"name": "coast", "criterion": "proximity", "f_min": 0.0, "f_max": 1000.0,
           "size_min": s, "size_max": s}], extra="\n[mesh]\nmin_island_area = 0.0\n")
+    # the refinement is the fallback for gaps the thin-feature treatment keeps (straits): test
+    # it without the treatment, which would join the rock to the bay's shore
+    monkeypatch.setattr(mesh_module, "sea_geometry", partial(sea_geometry, corner_angle=None))
     return run_mesh(cfg, tmp_path / background, background=background)
 
 
 @pytest.mark.parametrize("background", ["structured", "exact"])
 def test_coasts_closer_than_the_size_are_refined_until_their_1d_meshes_do_not_cross(
-        tmp_path, background):
-    report = rock_in_bay(tmp_path, background)
+        tmp_path, background, monkeypatch):
+    report = rock_in_bay(tmp_path, background, monkeypatch)
     refined = report["boundary_refinement"]
     assert refined["places"] >= 1 and refined["retries"] >= 1
     assert {"bay", "rock"} & set(refined["first"][0]["names"])
