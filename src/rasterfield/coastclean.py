@@ -161,7 +161,7 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
     sea = (shapely.difference(sea, gone) if kind == "water"
            else shapely.intersection(shapely.union(sea, gone), box))
     # overlay leaves zero-area scraps where the part's edges ran along the sea's
-    sea = shapely.MultiPolygon([p for p in shapely.get_parts(shapely.make_valid(sea))
+    sea = shapely.MultiPolygon([p for p in shapely.get_parts(sea)
                                 if isinstance(p, shapely.Polygon) and p.area > 0])
     return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out
 
