@@ -107,14 +107,15 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
     """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed."""
     join = {"join_style": "mitre", "mitre_limit": mitre}
     if kind == "water":
-        morphed = shapely.buffer(shapely.buffer(sea, -r, **join), r, **join)
-        changed = shapely.difference(sea, morphed)
+        morphed = _valid(shapely.buffer(shapely.buffer(sea, -r, **join), r, **join))
+        changed = _overlay(shapely.difference, sea, morphed, r)
     else:
         # beyond the domain edge counts as land, as for the opening: a corner of water filled
         # at the edge by the opening is then no spike of land for the closing to reopen
-        morphed = shapely.intersection(
-            shapely.buffer(shapely.buffer(sea, r, **join), -r, **join), box)
-        changed = shapely.difference(morphed, sea)
+        morphed = _overlay(shapely.intersection,
+                           _valid(shapely.buffer(shapely.buffer(sea, r, **join), -r, **join)),
+                           box, r)
+        changed = _overlay(shapely.difference, morphed, sea, r)
     parts = _features(changed, r)
     if not len(parts):
         return sea, []
@@ -158,12 +159,32 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
                                                         -NOISE * r, **sharp), NOISE * r, **sharp),
                           NOISE * r, quad_segs=2)
     gone = shapely.union_all(gone)
-    sea = (shapely.difference(sea, gone) if kind == "water"
-           else shapely.intersection(shapely.union(sea, gone), box))
+    sea = (_overlay(shapely.difference, sea, gone, r) if kind == "water"
+           else _overlay(shapely.intersection, _overlay(shapely.union, sea, gone, r), box, r))
     # overlay leaves zero-area scraps where the part's edges ran along the sea's
     sea = shapely.MultiPolygon([p for p in shapely.get_parts(sea)
                                 if isinstance(p, shapely.Polygon) and p.area > 0])
     return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out
+
+
+def _valid(polygons):
+    """A buffer's output made valid: mitred buffers can cross themselves (one did on GSHHS c
+    Indonesia at r = 6.3 km)."""
+    if shapely.is_valid(polygons):
+        return polygons
+    return shapely.union_all([p for p in shapely.get_parts(shapely.make_valid(polygons))
+                              if isinstance(p, shapely.Polygon)])
+
+
+def _overlay(op, a, b, r):
+    """``op(a, b)``, snapped to a grid of 1e-6 r where floating-point noding fails: GEOS can
+    raise a TopologyException on a buffer's output against its input, whose edges nearly
+    coincide (GSHHS c, Indonesia)."""
+    try:
+        return op(a, b)
+    except shapely.errors.GEOSException:
+        grid = 1e-6 * r
+        return op(shapely.set_precision(a, grid), shapely.set_precision(b, grid), grid_size=grid)
 
 
 def _features(changed, r) -> np.ndarray:
