@@ -95,8 +95,12 @@ def test_a_strait_between_refined_coasts_is_kept_though_thinner_than_the_size():
     closed, _ = remove_thin_features(sea, size_at(S), DOMAIN, coasts)
     assert closed.is_empty or closed.area < 1e-6 * sea.area
     kept, _ = remove_thin_features(sea, size_at(S), DOMAIN, coasts,
-                                   straits=[(np.array([0]), np.array([1]))])
+                                   straits=[(np.array([0]), np.array([1]), S)])
     assert kept.area == pytest.approx(sea.area)
+    # a field whose size_min is far below the size there does not refine this gap: it goes
+    beyond, _ = remove_thin_features(sea, size_at(S), DOMAIN, coasts,
+                                     straits=[(np.array([0]), np.array([1]), S / 10)])
+    assert beyond.is_empty or beyond.area < 1e-6 * sea.area
 
 
 def test_a_neck_of_land_is_left_not_cut_into_a_channel():

@@ -20,7 +20,11 @@ candidate, and it is removed only when
   radii are taken in steps of ``RADIUS_STEP`` from the smallest size on the coast up, so every
   place gets the radius of its own size;
 - it is not water between the two sides of a strait or island group that a field refines
-  (``straits``): there the size is small because of the strait, and a strait is never closed;
+  (``straits``), a strait is never closed. Where the field refines, its size is w / n, below
+  the width w, unless size_min caps it: so water between the two sides is kept where the size
+  is at most ``STRAIT_SLACK`` times that field's size_min (the Euripus, 73 m wide under a
+  size_min of 100 m). Where the size is larger the field does not refine there (beyond its
+  cut-off, Sec. 3.5), and a gap of 70 m under a size of 10 km (GSHHS c, Sunda Strait) goes;
 - it is not a neck of land (a part that the closing cuts in two or more places): removing it
   would open a channel through the land. Such necks are counted and left.
 
@@ -46,6 +50,11 @@ RADIUS_STEP = 2 ** 0.5
 a feature narrower than s is removed if it is narrower than s / sqrt(2), and narrower than s
 where s is the largest size on the coast (each radius costs four buffers of the whole sea)."""
 
+STRAIT_SLACK = 1.5
+"""Water between a strait's sides is kept where the size is at most this times the field's
+size_min: the size grid is bilinear between cells, so a narrow strait's size can sit a little
+above size_min."""
+
 NOISE = 0.02
 """Parts thinner than this times the radius are the buffer's own rounding, not features."""
 
@@ -64,10 +73,11 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
         The mesh domain: the result is clipped to it, and its edge is the open boundary.
     coastlines : rasterfield.coastlines.Coastlines, optional
         Names the coastlines each removed feature touches, and is needed for ``straits``.
-    straits : sequence of (indices, indices)
-        Pairs of coastline sets (positions in ``coastlines``) a strait or group field refines:
-        water touching one coastline of each side is never removed. A group field is one pair
-        of its set with itself, and then needs two *different* coastlines of the set.
+    straits : sequence of (indices, indices, float)
+        Pairs of coastline sets (positions in ``coastlines``) a strait or group field refines,
+        and the field's size_min: water touching one coastline of each side, where the size is
+        at most ``STRAIT_SLACK`` times that size_min, is never removed. A group field is one
+        pair of its set with itself, and then needs two *different* coastlines of the set.
     corner_angle : float
         Corners sharper than this (degrees), on the sea or the land side, are cut.
 
@@ -90,7 +100,8 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     coast_size = size_at(xy[:, 0], xy[:, 1])
     mitre = 1.0 / math.sin(math.radians(corner_angle) / 2)
     tree = shapely.STRtree(coastlines.lines) if coastlines is not None and len(coastlines) else None
-    protected = [(set(np.asarray(a).tolist()), set(np.asarray(b).tolist())) for a, b in straits]
+    protected = [(set(np.asarray(a).tolist()), set(np.asarray(b).tolist()), float(s))
+                 for a, b, s in straits]
     found = []
     lo, top = float(np.min(coast_size)) / 2, float(np.max(coast_size)) / 2
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
@@ -134,7 +145,7 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
     out, accept = [], []
     for part, p, s in zip(parts, rep, smallest):
         touched = _touched(part, tree, r)
-        if kind == "water" and _is_strait(touched, protected):
+        if kind == "water" and _is_strait(touched, s, protected):
             continue
         on_coast, ring_xy = _old_coast(part, edge_tree, r)
         cuts = _runs(~on_coast)
@@ -203,11 +214,11 @@ def _touched(part, tree, r) -> set:
     return set(tree.query(part, predicate="dwithin", distance=NOISE * r).tolist())
 
 
-def _is_strait(touched: set, protected) -> bool:
+def _is_strait(touched: set, size: float, protected) -> bool:
     """Whether water touching these coastlines lies between the two sides of a refined strait
     (or between two different coastlines of a refined group)."""
     return any((touched & a) and (touched & b) and len(touched & (a | b)) >= 2
-               for a, b in protected)
+               and size <= STRAIT_SLACK * size_min for a, b, size_min in protected)
 
 
 def _old_coast(part, edge_tree, r):
@@ -237,9 +248,10 @@ def _extent(xy, on_coast, rep) -> float:
     return float(np.sqrt(((old[:, None, :] - new[None, :, :]) ** 2).sum(-1)).min(axis=1).max())
 
 
-def strait_sides(config, inputs) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The pairs of coastline sets whose water :func:`remove_thin_features` must keep: port and
-    starboard of every strait field, and the set of every group field with itself.
+def strait_sides(config, inputs) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The pairs of coastline sets whose water :func:`remove_thin_features` must keep, with the
+    field's size_min: port and starboard of every strait field, and the set of every group
+    field with itself.
 
     Parameters
     ----------
@@ -250,10 +262,11 @@ def strait_sides(config, inputs) -> list[tuple[np.ndarray, np.ndarray]]:
     out = []
     for f in config.fields:
         if f.criterion == "strait":
-            out.append((np.asarray(inputs.sets[f.port]), np.asarray(inputs.sets[f.starboard])))
+            out.append((np.asarray(inputs.sets[f.port]), np.asarray(inputs.sets[f.starboard]),
+                        f.size_min))
         elif f.criterion == "group":
             members = np.asarray(inputs.sets[f.set])
-            out.append((members, members))
+            out.append((members, members, f.size_min))
     return out
 
 
