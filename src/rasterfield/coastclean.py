@@ -32,6 +32,12 @@ Everywhere else the coast comes back as it was, to the buffer's own rounding (GE
 its input by 1% of the radius), so the coast outside removed features moves by the coarsening
 alone: by less than ``coarsen`` times the local size (:func:`coast_moved` measures it).
 
+Known gaps (GSHHS c, ``examples/paper.py --quick``: Indonesia and the Arctic keep 1-12 triangles
+below gamma 0.3, from 31-73): a neck whose two sides are wedges pointing at it comes back whole
+from a mitred opening (each wedge's tip regrows with its mitre), and a part is removed only if
+the size is at least 2 r all along it, so a long thin channel whose size varies along it can be
+refused at every radius.
+
 Lengths in CRS units, areas in CRS units squared.
 """
 
