@@ -208,7 +208,9 @@ def test_crossing_boundary_meshes_are_refused_naming_the_coastlines(tmp_path):
 def test_sea_geometry_densifies_coasts_so_the_same_cape_and_rock_mesh(tmp_path):
     grid, size, cape, rock = cape_and_rock(tmp_path)
     land = np.array([shapely.Polygon(cape), shapely.Polygon(rock)], dtype=object)
-    geometry = sea_geometry(_as_coastlines(land, ["cape", "rock"], "test"), size, grid)
+    # (corner_angle=None: the thin-feature treatment would join the rock to the cape)
+    geometry = sea_geometry(_as_coastlines(land, ["cape", "rock"], "test"), size, grid,
+                            corner_angle=None)
     assert geometry.close and geometry.points_added > 0
     mesh = mesh_sea(geometry, size, grid, tmp_path / "mesh.msh", background="structured",
                     files=tmp_path)
@@ -260,7 +262,10 @@ def rock_in_bay(tmp_path, background):
         {"crs": CRS, "bounds": [0.0, 0.0, 10000.0, 10000.0], "resolution": 100.0},
         {"path": "bay.gpkg", "id": "name"}, {},
         [{"name": "coast", "criterion": "proximity", "f_min": 0.0, "f_max": 1000.0,
-          "size_min": s, "size_max": s}], extra="\n[mesh]\nmin_island_area = 0.0\n")
+          "size_min": s, "size_max": s}],
+        # the refinement is the fallback for gaps the thin-feature treatment keeps (straits):
+        # test it without the treatment (corner_angle = 0), which would join the rock to the bay
+        extra="\n[mesh]\nmin_island_area = 0.0\ncorner_angle = 0.0\n")
     return run_mesh(cfg, tmp_path / background, background=background)
 
 

@@ -98,6 +98,7 @@ class MeshConfig:
     algorithm: str = "frontal"
     min_island_area: float | None = None
     coarsen: float = 0.5
+    corner_angle: float = 30.0
 
 
 @dataclass(frozen=True)
@@ -293,13 +294,16 @@ def _bathymetry(b: dict, where: str, base: Path) -> dict:
 
 
 def _mesh(m: dict, where: str) -> MeshConfig:
-    _known(m, {"bounds", "algorithm", "min_island_area", "coarsen"}, where, "[mesh]")
+    _known(m, {"bounds", "algorithm", "min_island_area", "coarsen", "corner_angle"}, where,
+           "[mesh]")
     return MeshConfig(
         bounds=_box(m, "bounds", where, "[mesh]"),
         algorithm=_str(m, "algorithm", where, "[mesh]", choices=("frontal", "delaunay"))
         or "frontal",
         min_island_area=_num(m, "min_island_area", where, "[mesh]", minimum=0.0),
-        coarsen=_num(m, "coarsen", where, "[mesh]", minimum=0.0) if "coarsen" in m else 0.5)
+        coarsen=_num(m, "coarsen", where, "[mesh]", minimum=0.0) if "coarsen" in m else 0.5,
+        corner_angle=_num(m, "corner_angle", where, "[mesh]", minimum=0.0)
+        if "corner_angle" in m else 30.0)
 
 
 def _field(f, k, where, sets) -> FieldConfig:

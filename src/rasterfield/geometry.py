@@ -18,12 +18,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numba as nb
 import numpy as np
 import shapely
-from scipy import ndimage
 
-from rasterfield.grid import Grid
+from rasterfield.coastclean import CORNER_ANGLE, coast_moved, remove_thin_features
+from rasterfield.grid import Grid, bilinear
 
 ISLAND_FACTOR = 4.0
 """Default ``min_island_area`` is this times the square of the smallest size along the island's
@@ -93,6 +92,15 @@ class SeaGeometry:
     close : list of dict
         Pairs of coast pieces closer than the local size (Sec. 2.3): ``names`` (two tuples),
         ``x``, ``y`` (middle of the shortest gap), ``gap``, ``size``.
+    corner_angle : float or None
+        Corners sharper than this (degrees) were cut and features thinner than the local size
+        removed; None: no such treatment.
+    removed : list of dict
+        The features removed (and necks of land left), largest first, see
+        :func:`rasterfield.coastclean.remove_thin_features`.
+    moved : dict
+        How far the meshed coast lies from the coast as read, outside removed features and
+        dropped islands, see :func:`rasterfield.coastclean.coast_moved`.
     """
 
     bounds: tuple[float, float, float, float]
@@ -106,6 +114,9 @@ class SeaGeometry:
     repaired: list[str] = field(default_factory=list)
     points_added: int = 0
     close: list[dict] = field(default_factory=list)
+    corner_angle: float | None = CORNER_ANGLE
+    removed: list[dict] = field(default_factory=list)
+    moved: dict = field(default_factory=dict)
 
     def ring_xy(self, ring: list[int]) -> np.ndarray:
         """Closed coordinate array of a ring (first point repeated last)."""
@@ -136,20 +147,27 @@ class SeaGeometry:
             "coast_points_added": self.points_added,
             "coarsening_reduced_for": self.repaired,
             "close_coastlines": self.close,
+            "thin_features": _removed_summary(self.removed, self.corner_angle),
+            "coast_moved": {**self.moved, "tolerance_relative": self.coarsen},
         }
 
 
-def sample_size(size: np.ndarray, grid: Grid, x, y) -> np.ndarray:
-    """The size field at points, bilinear between cell centres and constant beyond the outer
-    centres: the field gmsh's Structured and PostView backgrounds give (float64, CRS units)."""
-    row, col = grid.rowcol(x, y)
-    # output= interpolates in float64 without a float64 copy of the whole grid
-    return ndimage.map_coordinates(size, [np.ravel(row), np.ravel(col)], order=1,
-                                   mode="nearest", output=np.float64).reshape(np.shape(row))
+def _removed_summary(removed: list[dict], corner_angle) -> dict:
+    """Counts by kind, the largest removed feature and the first few, for the report."""
+    done = [f for f in removed if f["removed"]]
+    return {
+        "corner_angle_deg": corner_angle,
+        "water_removed": sum(f["kind"] == "water" for f in done),
+        "land_removed": sum(f["kind"] == "land" for f in done),
+        "land_necks_left": sum(f["kind"] == "neck" for f in removed),
+        "largest": done[0] if done else None,
+        "first": removed[:20],
+    }
 
 
 def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
-                 min_island_area: float | None = None, coarsen: float = 0.5) -> SeaGeometry:
+                 min_island_area: float | None = None, coarsen: float = 0.5,
+                 straits=(), corner_angle: float | None = CORNER_ANGLE) -> SeaGeometry:
     """The sea of the mesh domain, checked and coarsened.
 
     Parameters
@@ -166,6 +184,13 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         ISLAND_FACTOR times the square of the smallest size along their coast.
     coarsen : float
         Successive coastline points closer than ``coarsen * size`` collapse (0: none).
+    straits : sequence of (indices, indices)
+        Coastline sets whose water between them is never removed
+        (:func:`rasterfield.coastclean.strait_sides` of the config).
+    corner_angle : float or None
+        Features thinner than the local size and corners sharper than this (degrees) are
+        removed before coarsening (:func:`rasterfield.coastclean.remove_thin_features`);
+        None: no such treatment.
 
     Raises
     ------
@@ -174,7 +199,15 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         domain, the domain holds no sea, or rings cross or touch even without coarsening.
     """
     bounds = _domain(bounds, grid)
-    sea = sea_polygons(coastlines, bounds)
+    sea_in = sea_polygons(coastlines, bounds)
+    sea, removed = sea_in, []
+
+    def size_at(x, y):
+        return bilinear(size, grid, x, y)
+
+    if corner_angle is not None:
+        sea, removed = remove_thin_features(sea_in, size_at, bounds, coastlines, straits,
+                                            corner_angle)
     polys, islands_kept, islands_dropped, lakes_dropped = drop_small(
         sea, size, grid, bounds, min_island_area)
     if not polys:
@@ -185,9 +218,23 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     repaired = coarsen_pieces(pieces, surfaces, size, grid, coarsen)
     added = densify_pieces(pieces, size, grid)
     geometry = SeaGeometry(bounds, pieces, surfaces, islands_kept, islands_dropped, lakes_dropped,
-                           min_island_area, coarsen, repaired, added)
+                           min_island_area, coarsen, repaired, added, corner_angle=corner_angle,
+                           removed=removed)
     geometry.close = close_coastlines(geometry, size, grid)
+    # what the mesh leaves out on purpose (removed features, dropped islands and lakes) is
+    # not the coast moving
+    left_out = shapely.symmetric_difference(sea_in, shapely.MultiPolygon(polys))
+    geometry.moved = coast_moved(_coast_of(sea_in, bounds), _linestrings(
+        [p.xy for p in pieces if p.kind == "coast"]) if any(p.kind == "coast" for p in pieces)
+        else shapely.LineString(), left_out, size_at, grid.resolution / 2)
     return geometry
+
+
+def _coast_of(sea, bounds) -> shapely.Geometry:
+    """The sea's boundary without the domain edge (the coast as read)."""
+    edge = shapely.buffer(shapely.box(*bounds).exterior, 1e-9 * max(bounds[2] - bounds[0],
+                                                                    bounds[3] - bounds[1]))
+    return shapely.difference(shapely.boundary(sea), edge)
 
 
 def _domain(bounds, grid: Grid) -> tuple[float, float, float, float]:
@@ -267,7 +314,7 @@ def drop_small(sea, size: np.ndarray, grid: Grid, bounds, min_island_area=None):
     area = shapely.area(shapely.polygons(np.array(rings, dtype=object)))
     if min_island_area is None:
         xy, where = shapely.get_coordinates(np.array(rings, dtype=object), return_index=True)
-        s = sample_size(size, grid, xy[:, 0], xy[:, 1])
+        s = bilinear(size, grid, xy[:, 0], xy[:, 1])
         smallest = np.full(len(rings), np.inf)
         np.minimum.at(smallest, where, s)
         threshold = ISLAND_FACTOR * smallest ** 2
@@ -328,8 +375,22 @@ def _runs(xy, on_edge, pieces) -> list[int]:
     starts = np.append(change - shift, n)
     for a, b in zip(starts[:-1], starts[1:]):
         part = ring[a:b + 1]
-        pieces.append(Piece("open" if edge[a] else "coast", part, points_in=len(part)))
+        kind = "open" if edge[a] else "coast"
+        if kind == "open":
+            part = _straighten(part)
+        pieces.append(Piece(kind, part, points_in=len(part)))
     return list(range(first, len(pieces)))
+
+
+def _straighten(xy: np.ndarray) -> np.ndarray:
+    """An open piece with only its ends and the domain corners it turns round: every point of it
+    becomes a gmsh point, hence a mesh node, and a node left a few metres from where the coast
+    meets the domain edge (where a land polygon was clipped) made a sliver there."""
+    d = np.diff(xy, axis=0)
+    # a point stays where the piece turns: the domain edge changes from x = const to y = const
+    turn = (np.abs(d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0])
+            > 1e-12 * (np.abs(d[:-1]).sum(1) * np.abs(d[1:]).sum(1)))
+    return xy[np.concatenate([[True], turn, [True]])]
 
 
 def _name_pieces(pieces, coastlines, bounds) -> None:
@@ -343,32 +404,6 @@ def _name_pieces(pieces, coastlines, bounds) -> None:
     hit, line = tree.query(lines, predicate="dwithin", distance=tol)
     for j, k in enumerate(coast):
         pieces[k].names = tuple(sorted({coastlines.ids[i] for i in line[hit == j]})) or ("?",)
-
-
-@nb.njit(cache=True)
-def _coarsen_kernel(xy, gamma, starts):
-    """Sec. 2.1 of the paper: walking along each piece, drop a point closer than gamma (at that
-    point) to the last point kept; the ends of a piece stay, and the last point kept before the
-    end goes if it is closer than gamma to the end."""
-    keep = np.zeros(len(xy), np.bool_)
-    for k in range(len(starts) - 1):
-        a = starts[k]
-        b = starts[k + 1] - 1
-        keep[a] = True
-        keep[b] = True
-        last = a
-        for i in range(a + 1, b):
-            dx = xy[i, 0] - xy[last, 0]
-            dy = xy[i, 1] - xy[last, 1]
-            if dx * dx + dy * dy >= gamma[i] * gamma[i]:
-                keep[i] = True
-                last = i
-        if last > a:
-            dx = xy[b, 0] - xy[last, 0]
-            dy = xy[b, 1] - xy[last, 1]
-            if dx * dx + dy * dy < gamma[last] * gamma[last]:
-                keep[last] = False
-    return keep
 
 
 def coarsen_line(xy: np.ndarray, gamma: np.ndarray) -> np.ndarray:
@@ -386,8 +421,10 @@ def coarsen_line(xy: np.ndarray, gamma: np.ndarray) -> np.ndarray:
     ndarray of bool, shape (m,)
         The two ends are always kept. A closed ring keeps at least three distinct points.
     """
+    from rasterfield._coarsen import coarsen_kernel
+
     xy = np.ascontiguousarray(xy, np.float64)
-    keep = _coarsen_kernel(xy, np.ascontiguousarray(gamma, np.float64),
+    keep = coarsen_kernel(xy, np.ascontiguousarray(gamma, np.float64),
                            np.array([0, len(xy)], np.int64))
     if len(xy) > 3 and np.array_equal(xy[0], xy[-1]) and keep.sum() < 4:
         keep[[len(xy) // 3, 2 * len(xy) // 3]] = True
@@ -471,7 +508,7 @@ def _spacing(points, owner, arc, segments, curves: _Curves, tree, size, grid) ->
     """min(size, half the distance to the nearest other stretch of coast within twice that
     size), floored at a tenth of a cell, at each point (CRS units). ``arc`` is each point's arc
     length along its piece ``owner``."""
-    s = sample_size(size, grid, points[:, 0], points[:, 1])
+    s = bilinear(size, grid, points[:, 0], points[:, 1])
     hit, seg = tree.query(shapely.points(points), predicate="dwithin", distance=2 * s)
     d = shapely.distance(shapely.points(points[hit]), segments[seg])
     same = owner[hit] == curves.owner[seg]
@@ -503,7 +540,7 @@ def coarsen_pieces(pieces, surfaces, size, grid, coarsen: float) -> list[str]:
         ring_of[surfaces[s][r]] = j
     coast = np.array([p.kind == "coast" for p in pieces])
     xy = np.vstack(original)
-    gamma0 = np.split(sample_size(size, grid, xy[:, 0], xy[:, 1]),
+    gamma0 = np.split(bilinear(size, grid, xy[:, 0], xy[:, 1]),
                       np.cumsum([len(p) for p in original])[:-1])
     factor = np.where(coast, coarsen, 0.0)
     todo = np.flatnonzero(coast & (factor > 0))
@@ -579,7 +616,7 @@ def close_coastlines(geometry: SeaGeometry, size: np.ndarray, grid: Grid) -> lis
         return []
     lines = _linestrings([geometry.pieces[k].xy for k in coast])
     xy, owner = shapely.get_coordinates(lines, return_index=True)
-    s = sample_size(size, grid, xy[:, 0], xy[:, 1])
+    s = bilinear(size, grid, xy[:, 0], xy[:, 1])
     hit, other = shapely.STRtree(lines).query(shapely.points(xy), predicate="dwithin", distance=s)
     a, b = owner[hit], other
     pairs = np.unique(np.sort(np.column_stack([a, b])[a != b], axis=1), axis=0)
@@ -587,7 +624,7 @@ def close_coastlines(geometry: SeaGeometry, size: np.ndarray, grid: Grid) -> lis
     for i, j in pairs:
         seg = shapely.shortest_line(lines[i], lines[j])
         mid = seg.interpolate(0.5, normalized=True)
-        s_mid = float(sample_size(size, grid, mid.x, mid.y))
+        s_mid = float(bilinear(size, grid, mid.x, mid.y))
         out.append({"names": [list(geometry.pieces[coast[i]].names),
                               list(geometry.pieces[coast[j]].names)],
                     "x": mid.x, "y": mid.y, "gap": seg.length, "size": s_mid})

@@ -30,6 +30,7 @@ from rasterfield.geometry import SeaGeometry
 from rasterfield.grid import Grid, bilinear
 from rasterfield.io._atomic import atomic_path
 from rasterfield.mesh_report import Mesh, MeshError, boundary_crossings, check_boundary
+from rasterfield.quality import quality_report
 from rasterfield.timing import Timings
 
 BACKGROUNDS = ("pos", "structured", "exact", "threshold")
@@ -168,7 +169,16 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                                      exact)
         with timings.stage("2D"):
             _generate(gmsh, 2, exact)
+        # Relocate2D raised the demo's mean gamma 0.962 -> 0.967 in 0.25 s (Laplace2D 0.965 in
+        # 0.68 s); neither moves boundary nodes, so coastal slivers are mended before meshing
+        # (rasterfield.coastclean), not here
+        meshed = _read_mesh(gmsh, curve_piece, geometry)
+        with timings.stage("optimise"):
+            gmsh.model.mesh.optimize("Relocate2D")
         mesh = _read_mesh(gmsh, curve_piece, geometry)
+        if len(mesh.triangles):
+            mesh.slivers = {"meshed": quality_report(meshed.xy, meshed.triangles),
+                            "optimised": quality_report(mesh.xy, mesh.triangles)}
         mesh.refinement = refinement
         if not len(mesh.triangles):
             raise MeshError("gmsh made no triangles: " + "; ".join(mesh.warnings[-3:]))

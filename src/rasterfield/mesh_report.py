@@ -73,6 +73,7 @@ class Mesh:
     boundary_piece: np.ndarray
     warnings: list = field(default_factory=list)
     refinement: dict = field(default_factory=dict)
+    slivers: dict = field(default_factory=dict)
 
     def edges(self) -> np.ndarray:
         """Unique edges (e, 2) of the triangles, as node index pairs (smaller first)."""

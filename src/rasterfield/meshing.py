@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from rasterfield import layout
+from rasterfield.coastclean import strait_sides
 from rasterfield.config import Config, as_config
 from rasterfield.geometry import sea_geometry
 from rasterfield.gmsh_driver import ALGORITHMS, ExactSizer, mesh_sea
@@ -102,7 +103,9 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
     with timings.stage("geometry"):
         inputs = prepare(config)
         geometry = sea_geometry(inputs.coastlines, size, grid, config.mesh.bounds,
-                                config.mesh.min_island_area, config.mesh.coarsen)
+                                config.mesh.min_island_area, config.mesh.coarsen,
+                                straits=strait_sides(config, inputs),
+                                corner_angle=config.mesh.corner_angle or None)
     for c in geometry.close[:5]:
         log.warning("coastlines %s and %s are %.4g apart at x=%.6g, y=%.6g, where the size is "
                     "%.4g: their 1D meshes may cross (a strait or group field there resolves it)",
@@ -128,6 +131,7 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
             "nodes": int(len(mesh.xy)),
             "triangles": int(len(mesh.triangles)),
             "quality_gamma": quality(mesh.quality),
+            "slivers": mesh.slivers,
             "size_conformity": size_conformity(mesh.xy, edges, size, grid),
             "elements_across": elements_across(config, inputs, read_criterion, geometry, mesh,
                                                edges, size, grid),

@@ -124,6 +124,11 @@ class Criterion:
         """For a width: w from the criterion, w = f n (Eq. 13)."""
         return f * fc.params["n"]
 
+    def shores(self, fc: FieldConfig, sets) -> list[tuple]:
+        """For a width: the pairs of coastline sets (positions) whose water the field measures;
+        the mesh geometry keeps that water open however thin it is."""
+        raise NotImplementedError
+
     def sides(self, fc: FieldConfig, coastlines, sets, point):
         """For a width: the two shores of the cross-section through ``point`` (a shapely Point)
         as ``([geometry_a, geometry_b], [positions_a, positions_b])``."""

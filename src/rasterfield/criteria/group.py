@@ -74,6 +74,9 @@ class Group(Criterion):
             d2[need] = plan["near"].nearest(p[need], reach, exclude=l1[need])[0]
         return exact_width(fc, ev, p, d_near + d2, d_near, d_other)
 
+    def shores(self, fc, sets):
+        return [(sets[fc.params["set"]], sets[fc.params["set"]])]
+
     def sides(self, fc, coastlines, sets, point):
         members = np.asarray(sets[fc.params["set"]])
         near = np.argsort(shapely.distance(point, coastlines.lines[members]))[:2]

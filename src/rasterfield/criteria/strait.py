@@ -106,6 +106,9 @@ class Strait(Criterion):
         w[np.isnan(w)] = np.inf
         return exact_width(fc, ev, p, w, d_near, d_other)
 
+    def shores(self, fc, sets):
+        return [(sets[fc.params["port"]], sets[fc.params["starboard"]])]
+
     def sides(self, fc, coastlines, sets, point):
         members = [np.asarray(sets[fc.params["port"]]), np.asarray(sets[fc.params["starboard"]])]
         return ([shapely.union_all(coastlines.lines[m]) for m in members], members)

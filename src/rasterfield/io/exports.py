@@ -103,7 +103,7 @@ def depth_at_nodes(depth, grid, xy) -> np.ndarray:
         If no cell of ``depth`` is wet.
     """
     from rasterfield.distance import nearest_point
-    from rasterfield.geometry import sample_size
+    from rasterfield.grid import bilinear
 
     depth = np.asarray(depth)
     wet = np.isfinite(depth)
@@ -113,4 +113,4 @@ def depth_at_nodes(depth, grid, xy) -> np.ndarray:
         _, nearest = nearest_point(wet, grid)
         depth = depth.ravel()[nearest].reshape(depth.shape)
     xy = np.asarray(xy, dtype=np.float64)
-    return sample_size(depth, grid, xy[:, 0], xy[:, 1])
+    return bilinear(depth, grid, xy[:, 0], xy[:, 1])
