@@ -287,6 +287,24 @@ def format_report(report: dict) -> str:
         f"(coarsen {g['coarsen']:g}), {g['coast_points_added']:,} added on segments longer "
         "than the size",
     ]
+    sl = report.get("slivers") or {}
+    if sl:
+        m, o = sl["meshed"], sl["optimised"]
+        lines.append(f"slivers: min gamma {m['min_gamma']:.3f} as meshed, {o['min_gamma']:.3f} "
+                     f"after gmsh's optimisation; {o['below']} triangle(s) below "
+                     f"{o['threshold']:g}, smallest angle {o['smallest_angle_deg']:.1f} deg")
+    thin, moved = g.get("thin_features"), g.get("coast_moved")
+    if thin:
+        largest = thin["largest"]
+        lines.append(f"thin features removed before meshing (thinner than the local size, corners "
+                     f"below {thin['corner_angle_deg']:g} deg): {thin['water_removed']} water, "
+                     f"{thin['land_removed']} land"
+                     + (f"; largest {largest['kind']} {largest['extent']:.4g} long at "
+                        f"x={largest['x']:.6g}, y={largest['y']:.6g}" if largest else ""))
+    if moved:
+        lines.append(f"kept coast moved by at most {moved['max_relative']:.2f} x the local size "
+                     f"(tolerance {moved['tolerance_relative']:g}) at x={moved['x']:.6g}, "
+                     f"y={moved['y']:.6g}")
     if g["coarsening_reduced_for"]:
         lines.append(f"coarsening reduced for: {', '.join(g['coarsening_reduced_for'][:10])}")
     if g["close_coastlines"]:
