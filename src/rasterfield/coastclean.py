@@ -299,7 +299,12 @@ def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
         xy = shapely.get_coordinates(shapely.segmentize(a, spacing))
         pts = shapely.points(xy)
         if removed is not None and not removed.is_empty:
-            keep = ~shapely.dwithin(removed, pts, 1e-6 * spacing)
+            # an index over the removed parts: one dwithin against the whole multipolygon per
+            # point took 3.8 s on the demo
+            hit, _ = shapely.STRtree(shapely.get_parts(removed)).query(
+                pts, predicate="dwithin", distance=1e-6 * spacing)
+            keep = np.ones(len(pts), bool)
+            keep[hit] = False
             xy, pts = xy[keep], pts[keep]
         if not len(xy):
             continue
