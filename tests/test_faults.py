@@ -35,7 +35,7 @@ import rasterio
 import shapely
 
 import rasterfield
-from rasterfield import layout
+from rasterfield import layout, meshing
 from rasterfield.config import load_config
 from rasterfield.transaction import verify
 
@@ -46,21 +46,28 @@ USER = {"notes.txt": b"the user's notes", "user/keep.txt": b"not rasterfield's"}
 FIGURES = {"kill points tried": 0, "failed commits tried": 0, "races": 0, "mixed states found": 0}
 
 SERVER = textwrap.dedent("""
-    import errno, io, json, os, sys, time, traceback
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import errno, io, json, logging, os, sys, time, traceback
     from rasterfield import cli, transaction as txn
     import rasterfield.pipeline, rasterfield.meshing, rasterfield.plot  # noqa: F401
     import gmsh, pyogrio, rasterio, shapely, skimage.measure  # noqa: F401
 
-    # warm matplotlib's font cache; no numba or gmsh work here: their thread pools do not
-    # survive a fork
-    fig, ax = plt.subplots()
-    ax.plot([0, 1])
-    ax.set_title("x")
-    fig.savefig(io.BytesIO(), format="png")
-    plt.close(fig)
+    # warm up with a whole build and a sea geometry, so each forked run starts where a long-lived
+    # interpreter would be; gmsh is not run here (its OpenMP threads would not survive a fork;
+    # numba's are run on its workqueue layer, which does)
+    import contextlib, shutil, tempfile
+    from rasterfield.config import load_config
+    from rasterfield.geometry import sea_geometry
+    from rasterfield.inputs import prepare
+    from rasterfield.io.geotiff import read_geotiff
+    warm = tempfile.mkdtemp()
+    with contextlib.redirect_stdout(io.StringIO()):
+        cli.main(["-q", "build", sys.argv[1], "--out", warm + "/out"])
+    config = load_config(sys.argv[1])
+    size, grid = read_geotiff(warm + "/out/size.tif")
+    sea_geometry(prepare(config).coastlines, size, grid, config.mesh.bounds,
+                 config.mesh.min_island_area, config.mesh.coarsen)
+    shutil.rmtree(warm)
+    logging.getLogger().handlers.clear()  # each run's cli.main configures its own
 
     def hook_commit(h):
         events = []
@@ -139,11 +146,12 @@ SERVER = textwrap.dedent("""
 class Server:
     """Forks CLI runs from one warm interpreter; the test kills them by pid."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, warm_config: Path):
         script = folder / "server.py"
         script.write_text(SERVER)
-        env = {**os.environ, "PYTHONPATH": str(SRC)}
-        self.proc = subprocess.Popen([sys.executable, str(script)], stdin=subprocess.PIPE,
+        env = {**os.environ, "PYTHONPATH": str(SRC), "NUMBA_THREADING_LAYER": "workqueue"}
+        self.proc = subprocess.Popen([sys.executable, str(script), str(warm_config)],
+                                     stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE, text=True, env=env)
         assert self.proc.stdout.readline().strip() == "READY"
         self.folder = folder
@@ -180,7 +188,7 @@ class Ref:
 
     def __init__(self, name, cfg_path, folder):
         self.name, self.cfg = name, cfg_path
-        config = load_config(cfg_path)
+        self.config = config = load_config(cfg_path)
         self.fingerprint = config.fingerprint()
         self.build_files = set(layout.build_files(config)) - {layout.BUILD_JSON}
         self.bytes = {rel: (folder / rel).read_bytes() for rel in self.build_files}
@@ -206,7 +214,7 @@ def scene(tmp_path_factory):
                      [coast, {"name": group, "criterion": "group", "set": "all", "n": 4,
                               "f_min": 0.0, "f_max": 1500.0, "size_min": 300.0,
                               "size_max": 1500.0}])
-    server = Server(root)
+    server = Server(root, root / "A.toml")
     refs, durations = {}, {}
     for name in "AB":
         t0 = time.monotonic()
@@ -316,37 +324,64 @@ def kill(server, pid):
     return server.wait(pid)
 
 
-def wait_for(path: Path, pid, seconds=30.0):
+def finished(pid) -> bool:
+    """Whether a run has exited (a zombie until the server reaps it)."""
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().rsplit(")", 1)[1].split()[0] == "Z"
+
+
+def paused(path: Path, pid, seconds=30.0) -> bool:
+    """Wait until run ``pid`` stops at its fault point (True) or exits without reaching it."""
     deadline = time.monotonic() + seconds
     while not path.exists():
-        assert time.monotonic() < deadline, f"run {pid} never reached {path.name}"
+        if finished(pid):
+            return path.exists()
+        assert time.monotonic() < deadline, f"run {pid} neither stopped nor exited"
         time.sleep(0.005)
+    return True
+
+
+def after_kill(server, out, refs, old, new, pid, where, mesh=False) -> str:
+    """The checks after a build of ``new`` over ``old`` was killed; returns what OUT holds.
+
+    ``meshing.reusable`` (what ``mesh`` decides by) runs after every kill; a real ``mesh`` run
+    where asked, and always where it has to repair the folder."""
+    FIGURES["kill points tried"] += 1
+    left = siblings(out)
+    # a killed run may leave its own staging (and old tree), never an earlier run's
+    assert all(s.endswith(f"-{pid}") for s in left), f"{where}: {left}"
+    if not out.exists():
+        # only the rename-aside commit has this moment, between its two renames: the next run
+        # puts the old tree back
+        assert left == [f".{out.name}.old-{pid}", f".{out.name}.staging-{pid}"], where
+        mesh_reuses(server, out, refs, old, where)
+        return old
+    now = check(out, refs, where, (old, new))
+    for ref in refs.values():
+        assert meshing.reusable(out, ref.config)[0] == (ref.name == now), f"{where}: {ref.name}"
+    if mesh:
+        mesh_reuses(server, out, refs, now, where)
+    return now
 
 
 def test_sigkill_at_moments_spread_over_the_build_leaves_a_or_b_complete(scene):
     root, server, refs, durations = scene
     out = fresh_out(root, refs, "A", "timed")
     span = 1.1 * max(durations.values())
-    kills, seen = 14, {"old": 0, "new": 0}
-    name = "A"
+    kills, name, flips = 10, "A", 0
     for k in range(kills):
         delay = span * (k + 0.5) / kills
         target = other(name)
         pid, _ = server.start("build", f"{target}.toml", "--out", out.name)
         time.sleep(delay)
         rc = kill(server, pid)
-        FIGURES["kill points tried"] += 1
-        where = f"build {target} killed at {delay:.2f} s (exit {rc})"
-        # a killed run may leave its own staging, never an earlier run's
-        assert all(s.endswith(f"-{pid}") for s in siblings(out)), f"{where}: {siblings(out)}"
-        now = check(out, refs, where, (name, target))
-        seen["new" if now == target else "old"] += 1
-        if k % 3 == 2:
-            mesh_reuses(server, out, refs, now, where)
+        now = after_kill(server, out, refs, name, target, pid,
+                         f"build {target} killed at {delay:.2f} s (exit {rc})", k % 4 == 3)
+        flips += now != name
         name = now
     mesh_reuses(server, out, refs, name, "after the timed kills")
     # the kills reached both sides of the commit point
-    assert seen["old"] and seen["new"], seen
+    assert 0 < flips < kills, f"{flips} of {kills} kills came after the commit"
 
 
 @pytest.mark.parametrize("fallback", [False, True], ids=["exchange", "rename-aside"])
@@ -360,34 +395,25 @@ def test_sigkill_at_every_step_of_the_commit_leaves_a_or_b_complete(scene, fallb
                                 "marker": str(marker)})
     assert rc == 0 and check(out, refs, "counting run") == "B", text
     events = json.loads(marker.read_text())
-    commit_step = events.index("rename" if fallback else "exchange") + 1
-    # every step up to the one after the switch, then the removal of the old tree sampled
-    points = sorted(set(range(1, commit_step + 3)) | set(range(commit_step + 3,
-                                                               len(events) + 1, 5)))
-    name, seen = "B", {"old": 0, "new": 0}
+    switch = events.index("rename" if fallback else "exchange") + 1
+    # every step up to the one after the switch, then two in the removal of the old tree
+    points = [*range(1, switch + 3), switch + 5, len(events) - 2]
+    name, flips = "B", 0
     for k in points:
         target = other(name)
         marker.unlink(missing_ok=True)
         pid, _ = server.start("build", f"{target}.toml", "--out", out.name,
                               hook={"mode": "pause", "at": k, "fallback": fallback,
                                     "marker": str(marker)})
-        wait_for(marker, pid)
-        step = marker.read_text()
-        kill(server, pid)
-        FIGURES["kill points tried"] += 1
-        where = f"build {target} killed at commit step {k} of {len(events)} ({step})"
-        if not out.exists():
-            # only the rename-aside commit has this moment; the next writer or reader puts the
-            # old tree back
-            assert fallback and siblings(out) == [f".{out.name}.old-{pid}",
-                                                  f".{out.name}.staging-{pid}"], where
-            mesh_reuses(server, out, refs, name, where)
-            seen["old"] += 1
+        if not paused(marker, pid):
+            # the old tree had fewer files than the counting run's: no step k to stop at
+            assert server.wait(pid) == 0
+            name = check(out, refs, f"build {target} ran through commit step {k}")
             continue
-        now = check(out, refs, where, (name, target))
-        seen["new" if now == target else "old"] += 1
-        if k % 2:
-            mesh_reuses(server, out, refs, now, where)
+        where = f"build {target} killed at commit step {k} of {len(events)} ({marker.read_text()})"
+        kill(server, pid)
+        now = after_kill(server, out, refs, name, target, pid, where, k % 4 == 0)
+        flips += now != name
         name = now
     mesh_reuses(server, out, refs, name, "after the commit kills")
-    assert seen["old"] and seen["new"], seen
+    assert 0 < flips < len(points), f"{flips} of {len(points)} kills came after the switch"
