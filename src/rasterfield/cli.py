@@ -21,13 +21,13 @@ def main(argv=None) -> int:
 
     p = sub.add_parser("build", help="compute the size grid of a config and write its outputs")
     p.add_argument("config", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--out", type=_out_dir, required=True, help="output folder")
     p.add_argument("--pos-tolerance", type=float, default=0.01,
                    help="relative tolerance of the adaptive size.pos (default 0.01)")
 
     p = sub.add_parser("mesh", help="mesh the sea with gmsh, the size grid as background field")
     p.add_argument("config", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="output folder (a build there of "
+    p.add_argument("--out", type=_out_dir, required=True, help="output folder (a build there of "
                    "the same config is reused)")
     p.add_argument("--background", choices=("pos", "structured", "exact"), default="pos")
     p.add_argument("--algorithm", choices=("frontal", "delaunay"), default=None,
@@ -37,13 +37,13 @@ def main(argv=None) -> int:
 
     p = sub.add_parser("compare", help="raster against exact kd-tree fields, in numbers")
     p.add_argument("config", type=Path)
-    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--out", type=_out_dir, required=True, help="output folder")
     group = p.add_mutually_exclusive_group()
     group.add_argument("--points", type=int, help="number of random points (default 100000)")
     group.add_argument("--grid-step", type=int, help="every K-th cell centre instead")
 
     p = sub.add_parser("demo", help="the whole pipeline on the bundled Euboea coastline")
-    p.add_argument("--out", type=Path, default=Path("demo"), help="output folder (demo/)")
+    p.add_argument("--out", type=_out_dir, default=Path("demo"), help="output folder (demo/)")
 
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
@@ -66,6 +66,13 @@ def main(argv=None) -> int:
         print(f"rasterfield: error: {exc}", file=sys.stderr)
         return 2
     return 1
+
+
+def _out_dir(text: str) -> Path:
+    """``--out``: refused when empty, which ``Path`` would turn into the current folder."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a folder, got an empty string")
+    return Path(text)
 
 
 def _build(config_path, out, pos_tolerance) -> int:

@@ -67,6 +67,8 @@ class FolderBusy(RuntimeError):
 
 
 def _names(out_dir):
+    if not os.fspath(out_dir).strip():  # realpath("") is the current folder
+        raise ValueError("output folder: an empty path names no folder")
     out = Path(os.path.realpath(os.fspath(out_dir)))
     if out.parent == out or not out.name:
         raise ValueError(f"output folder {os.fspath(out_dir)!r}: not a folder one can write into")
