@@ -230,7 +230,8 @@ def scene(tmp_path_factory):
     assert refs["A"].grid["shape"] == [200, 200] and refs["B"].grid["shape"] == [160, 160]
     yield root, server, refs, durations
     server.close()
-    print("\nfault injection (issue 12): " + ", ".join(f"{k} {v}" for k, v in FIGURES.items()))
+    print(f"\nfault injection (issue 12), {server.runs} command-line runs: "
+          + ", ".join(f"{k} {v}" for k, v in FIGURES.items()))
 
 
 def tree(folder: Path) -> dict | None:
@@ -422,6 +423,27 @@ def test_sigkill_at_every_step_of_the_commit_leaves_a_or_b_complete(scene, fallb
     assert 0 < flips < len(points), f"{flips} of {len(points)} kills came after the switch"
 
 
+def test_sigkill_of_mesh_runs_leaves_the_build_with_a_complete_mesh_or_none(scene):
+    """``mesh`` commits the same way: killed while reusing A's build, or while building B first
+    over A, the folder holds A (with no mesh files, or A's complete mesh) or B with B's mesh."""
+    root, server, refs, _ = scene
+    out = fresh_out(root, refs, "A", "meshkill")
+    for rel in layout.MESH_FILES:
+        (out / rel).unlink()
+    name, kills, meshed = "A", 6, 0
+    for k in range(kills):
+        target = "A" if k % 2 else "B"
+        pid, _ = server.start("mesh", f"{target}.toml", "--out", out.name)
+        delay = 0.9 * (k + 0.5) / kills
+        time.sleep(delay)
+        rc = kill(server, pid)
+        where = f"mesh {target} killed at {delay:.2f} s (exit {rc})"
+        name = after_kill(server, out, refs, name, target, pid, where)
+        meshed += (out / layout.MESH_JSON).exists()
+    print(f"\n{meshed} of {kills} killed mesh runs had committed")
+    mesh_reuses(server, out, refs, name, "after the mesh kills")
+
+
 @pytest.mark.parametrize("fallback", [False, True], ids=["exchange", "rename-aside"])
 def test_commit_failing_at_each_step_leaves_a_or_b_complete_and_no_staging(scene, fallback):
     root, server, refs, _ = scene
@@ -530,6 +552,7 @@ def test_mesh_rebuilds_a_hand_made_mix_and_says_why(scene, intruder):
     rc, text = server.run("mesh", f"{name}.toml", "--out", out.name)
     report = json.loads((out / layout.MESH_JSON).read_text())
     assert rc == 0 and not report["build_reused"], text
+    assert "do not match its manifest" in report["build_reason"], report["build_reason"]
     if intruder == "size.tif":
         assert "size.tif" in report["build_reason"], report["build_reason"]
     assert report["triangles"] == refs[name].triangles and check(out, refs, "mesh") == name
