@@ -10,8 +10,9 @@ clean build and mesh of each config (builds are deterministic except for the tim
 
 Every run is a real process executing ``rasterfield.cli.main(argv)``, exactly what
 ``python -m rasterfield.cli ...`` runs, forked from a server process that imported the package
-once: a fresh interpreter spends about 1 s importing numpy, gmsh, rasterio and matplotlib, which
-would make the 60-odd runs here take minutes. A few checks also run ``python -m rasterfield.cli``
+once and ran one build (with numba on its fork-safe workqueue threading layer): a fresh
+interpreter spends 1-2 s importing numpy, gmsh, rasterio and matplotlib and loading numba's cache,
+which would make the ~100 runs here take minutes. Two checks run ``python -m rasterfield.cli``
 itself. Faults inside the commit are placed by counting the filesystem calls the child makes while
 ``transaction._commit`` runs (the child then stops or raises at call k), so every step of the
 commit is reached, not only the moments a timer happens to hit.
@@ -20,9 +21,9 @@ commit is reached, not only the moments a timer happens to hit.
 from __future__ import annotations
 
 import errno
-import re
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -196,7 +197,8 @@ class Ref:
         self.build_files = set(layout.build_files(config)) - {layout.BUILD_JSON}
         self.bytes = {rel: (folder / rel).read_bytes() for rel in self.build_files}
         self.grid = json.loads((folder / layout.BUILD_JSON).read_text())["grid"]
-        self.msh = (folder / layout.MESH_MSH).read_bytes()
+        self.mesh_bytes = {rel: (folder / rel).read_bytes()
+                           for rel in (layout.MESH_MSH, layout.MESH_PNG)}
         self.triangles = json.loads((folder / layout.MESH_JSON).read_text())["triangles"]
 
 
@@ -224,7 +226,9 @@ def scene(tmp_path_factory):
         rc, text = server.run("build", f"{name}.toml", "--out", f"ref{name}")
         durations[name] = time.monotonic() - t0
         assert rc == 0, text
+        t0 = time.monotonic()
         rc, text = server.run("mesh", f"{name}.toml", "--out", f"ref{name}")
+        durations[f"mesh {name}"] = time.monotonic() - t0
         assert rc == 0 and "size grid reused" in text, text
         refs[name] = Ref(name, root / f"{name}.toml", root / f"ref{name}")
     assert refs["A"].grid["shape"] == [200, 200] and refs["B"].grid["shape"] == [160, 160]
@@ -279,7 +283,8 @@ def state_of(out: Path, refs, user=True) -> tuple[str | None, list[str]]:
     if mesh:
         report = json.loads(files[layout.MESH_JSON]) if layout.MESH_JSON in files else {}
         if len(mesh) != len(layout.MESH_FILES) or report.get("fingerprint") != ref.fingerprint \
-                or report.get("size_grid") != ref.grid or files[layout.MESH_MSH] != ref.msh:
+                or report.get("size_grid") != ref.grid \
+                or any(files.get(rel) != data for rel, data in ref.mesh_bytes.items()):
             bad.append(f"mesh files {mesh} are not a complete mesh of {ref.name}")
     other = set(files) - ref.build_files - set(USER) - set(layout.MESH_FILES) \
         - {layout.BUILD_JSON}
@@ -313,7 +318,7 @@ def check(out, refs, where, allowed=("A", "B"), user=True) -> str:
 
 
 def mesh_reuses(server, out, refs, name, where):
-    """``rasterfield mesh`` of the config OUT holds: reuses the build, meshes B's grid for B."""
+    """``rasterfield mesh`` of the config OUT holds reuses its build and meshes its grid."""
     rc, text = server.run("mesh", f"{name}.toml", "--out", out.name)
     assert rc == 0, f"{where}: {text}"
     report = json.loads((out / layout.MESH_JSON).read_text())
@@ -371,7 +376,7 @@ def after_kill(server, out, refs, old, new, pid, where, mesh=False) -> str:
 def test_sigkill_at_moments_spread_over_the_build_leaves_a_or_b_complete(scene):
     root, server, refs, durations = scene
     out = fresh_out(root, refs, "A", "timed")
-    span = 1.1 * max(durations.values())
+    span = 1.1 * max(durations["A"], durations["B"])
     kills, name, flips = 10, "A", 0
     for k in range(kills):
         delay = span * (k + 0.5) / kills
@@ -426,15 +431,17 @@ def test_sigkill_at_every_step_of_the_commit_leaves_a_or_b_complete(scene, fallb
 def test_sigkill_of_mesh_runs_leaves_the_build_with_a_complete_mesh_or_none(scene):
     """``mesh`` commits the same way: killed while reusing A's build, or while building B first
     over A, the folder holds A (with no mesh files, or A's complete mesh) or B with B's mesh."""
-    root, server, refs, _ = scene
+    root, server, refs, durations = scene
     out = fresh_out(root, refs, "A", "meshkill")
+    # a mesh that builds first takes about a build and a mesh
+    span = 1.1 * (durations["B"] + durations["mesh B"])
     for rel in layout.MESH_FILES:
         (out / rel).unlink()
     name, kills, meshed = "A", 6, 0
     for k in range(kills):
         target = "A" if k % 2 else "B"
         pid, _ = server.start("mesh", f"{target}.toml", "--out", out.name)
-        delay = 0.9 * (k + 0.5) / kills
+        delay = span * (k + 0.5) / kills
         time.sleep(delay)
         rc = kill(server, pid)
         where = f"mesh {target} killed at {delay:.2f} s (exit {rc})"
@@ -646,8 +653,27 @@ def test_empty_out_is_refused_by_the_real_command_line(tmp_path, scene):
     shutil.copy2(root / "isles.gpkg", tmp_path / "isles.gpkg")
     before = sorted(os.listdir(tmp_path))
     proc = subprocess.run([sys.executable, "-m", "rasterfield.cli", "build", "A.toml",
-                           "--out", ""], cwd=tmp_path, capture_output=True, text=True,
+                           "--out", ""], cwd=tmp_path, capture_output=True, text=True, check=False,
                           env={**os.environ, "PYTHONPATH": str(SRC)})
     assert proc.returncode == 2 and "--out" in proc.stderr, proc.stderr
     assert sorted(os.listdir(tmp_path)) == before
     assert [p for p in os.listdir(tmp_path.parent) if p.startswith(f".{tmp_path.name}.")] == []
+
+
+def test_sigkill_of_a_python_m_build_is_repaired_by_the_next_run(scene):
+    """The same with a fresh interpreter: ``python -m rasterfield.cli build B`` killed while it
+    stages, then ``mesh A`` reuses A and removes the staging."""
+    root, server, refs, _ = scene
+    out = fresh_out(root, refs, "A", "python-m")
+    proc = subprocess.Popen([sys.executable, "-m", "rasterfield.cli", "-q", "build", "B.toml",
+                             "--out", out.name], cwd=root, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONPATH": str(SRC)})
+    deadline = time.monotonic() + 60
+    while not any(s.startswith(f".{out.name}.staging") for s in siblings(out)):
+        assert proc.poll() is None and time.monotonic() < deadline, "build B never staged"
+        time.sleep(0.005)
+    time.sleep(0.1)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    after_kill(server, out, refs, "A", "B", proc.pid, "python -m build B killed while staging",
+               mesh=True)
