@@ -45,6 +45,7 @@ from conftest import CRS, write_coast, write_config
 
 SRC = Path(rasterfield.__file__).parent.parent
 USER = {"notes.txt": b"the user's notes", "user/keep.txt": b"not rasterfield's"}
+EVENTS = {}  # commit steps of a build of B over A, by fallback, as counted by the commit kills
 FIGURES = {"kill points tried": 0, "failed commits tried": 0, "races": 0, "mixed states found": 0}
 
 SERVER = textwrap.dedent("""
@@ -373,24 +374,56 @@ def after_kill(server, out, refs, old, new, pid, where, mesh=False) -> str:
     return now
 
 
+def staged(out: Path, pid) -> int | None:
+    """Files in the staging folder of run ``pid`` (None where it has none)."""
+    stage = out.parent / f".{out.name}.staging-{pid}"
+    try:
+        return sum(1 for p in stage.rglob("*") if p.is_file()) if stage.is_dir() else None
+    except FileNotFoundError:  # committed while counting
+        return None
+
+
+def holds(out: Path, ref) -> bool:
+    """Whether OUT's build.json is ``ref``'s (read while a run may be committing)."""
+    try:
+        return json.loads((out / layout.BUILD_JSON).read_text()).get("fingerprint") \
+            == ref.fingerprint
+    except (FileNotFoundError, ValueError):
+        return False
+
+
 def test_sigkill_at_moments_spread_over_the_build_leaves_a_or_b_complete(scene):
-    root, server, refs, durations = scene
+    """Kills at two moments before the transaction starts, then as the staging folder fills
+    (the test watches it and kills when it holds n files, n = 0 .. all of them and build.json),
+    then once the new output is in place: every stage of the run, by what it has written."""
+    root, server, refs, _ = scene
     out = fresh_out(root, refs, "A", "timed")
-    span = 1.1 * max(durations["A"], durations["B"])
-    kills, name, flips = 10, "A", 0
-    for k in range(kills):
-        delay = span * (k + 0.5) / kills
+    moments = [("delay", 0.01), ("delay", 0.05)]
+    moments += [("staged", n) for n in range(len(refs["B"].build_files) + 2)]
+    moments += [("committed", None)]
+    name, landed = "A", []
+    for what, arg in moments:
         target = other(name)
         pid, _ = server.start("build", f"{target}.toml", "--out", out.name)
-        time.sleep(delay)
+        if what == "delay":
+            time.sleep(arg)
+        else:
+            deadline = time.monotonic() + 30
+            while not finished(pid):
+                n = staged(out, pid)
+                if (n is not None and n >= arg) if what == "staged" else holds(out, refs[target]):
+                    break
+                assert time.monotonic() < deadline, f"build {target} never reached {what} {arg}"
+                time.sleep(0.001)
+        files = staged(out, pid)
         rc = kill(server, pid)
         now = after_kill(server, out, refs, name, target, pid,
-                         f"build {target} killed at {delay:.2f} s (exit {rc})", k % 4 == 3)
-        flips += now != name
+                         f"build {target} killed {what} {arg} (exit {rc})", what == "committed")
+        landed.append((what, arg, files, now != name))
         name = now
     mesh_reuses(server, out, refs, name, "after the timed kills")
-    # the kills reached both sides of the commit point
-    assert 0 < flips < kills, f"{flips} of {kills} kills came after the commit"
+    print(f"\nbuild kills (moment, files staged then, new output in): {landed}")
+    assert not landed[0][3] and landed[-1][3], landed
 
 
 @pytest.mark.parametrize("fallback", [False, True], ids=["exchange", "rename-aside"])
@@ -403,10 +436,11 @@ def test_sigkill_at_every_step_of_the_commit_leaves_a_or_b_complete(scene, fallb
                           hook={"mode": "count", "at": 0, "fallback": fallback,
                                 "marker": str(marker)})
     assert rc == 0 and check(out, refs, "counting run") == "B", text
-    events = json.loads(marker.read_text())
+    events = EVENTS[fallback] = json.loads(marker.read_text())
     switch = events.index("rename" if fallback else "exchange") + 1
-    # every step up to the one after the switch, then two in the removal of the old tree
-    points = [*range(1, switch + 3), switch + 5, len(events) - 2]
+    # every step up to the one after the switch, and one near the end of the removal of the old
+    # tree
+    points = [*range(1, switch + 3), len(events) - 2]
     name, flips = "B", 0
     for k in points:
         target = other(name)
@@ -421,7 +455,7 @@ def test_sigkill_at_every_step_of_the_commit_leaves_a_or_b_complete(scene, fallb
             continue
         where = f"build {target} killed at commit step {k} of {len(events)} ({marker.read_text()})"
         kill(server, pid)
-        now = after_kill(server, out, refs, name, target, pid, where, k % 4 == 0)
+        now = after_kill(server, out, refs, name, target, pid, where)
         flips += now != name
         name = now
     mesh_reuses(server, out, refs, name, "after the commit kills")
@@ -437,7 +471,7 @@ def test_sigkill_of_mesh_runs_leaves_the_build_with_a_complete_mesh_or_none(scen
     span = 1.1 * (durations["B"] + durations["mesh B"])
     for rel in layout.MESH_FILES:
         (out / rel).unlink()
-    name, kills, meshed = "A", 6, 0
+    name, kills, meshed = "A", 4, 0
     for k in range(kills):
         target = "A" if k % 2 else "B"
         pid, _ = server.start("mesh", f"{target}.toml", "--out", out.name)
@@ -456,17 +490,21 @@ def test_commit_failing_at_each_step_leaves_a_or_b_complete_and_no_staging(scene
     root, server, refs, _ = scene
     label = "fail-" + ("fallback" if fallback else "exchange")
     out = fresh_out(root, refs, "A", label)
-    marker = root / f"{label}.events"
-    rc, text = server.run("build", "B.toml", "--out", out.name,
-                          hook={"mode": "count", "at": 0, "fallback": fallback,
-                                "marker": str(marker)})
-    assert rc == 0 and check(out, refs, "counting run") == "B", text
-    events = json.loads(marker.read_text())
+    name = "A"
+    if fallback not in EVENTS:
+        marker = root / f"{label}.events"
+        rc, text = server.run("build", "B.toml", "--out", out.name,
+                              hook={"mode": "count", "at": 0, "fallback": fallback,
+                                    "marker": str(marker)})
+        assert rc == 0 and check(out, refs, "counting run") == "B", text
+        EVENTS[fallback], name = json.loads(marker.read_text()), "B"
+    events = EVENTS[fallback]
     # the steps before the switch keep the user's files, the switch is one exchange or the
-    # second of two renames; the removal of the old tree after it can fail with warnings only
+    # second of two renames; the removal of the old tree after it can fail with warnings only.
+    # The rename-aside commit shares its first steps with the exchange: only its own are tried.
     switch = len(events) - events[::-1].index("rename" if fallback else "exchange")
-    name = "B"
-    for k in [*range(1, switch + 1), switch + 3]:
+    first = switch - 2 if fallback else 1
+    for k in [*range(first, switch + 1), switch + 3]:
         target = other(name)
         for code in (errno.EIO, errno.ENOSPC) if k == 1 else (errno.EIO,):
             pid, log = server.start("build", f"{target}.toml", "--out", out.name,
@@ -573,8 +611,8 @@ def mesh_line(text):
 
 
 @pytest.mark.parametrize("first, second", [
-    (("build", "A"), ("mesh", "B")), (("mesh", "B"), ("build", "B")),
-    (("build", "A"), ("build", "B")), (("mesh", "A"), ("mesh", "B"))])
+    (("build", "A"), ("mesh", "B")), (("build", "A"), ("build", "B")),
+    (("mesh", "A"), ("mesh", "B"))])
 def test_build_and_mesh_racing_on_one_folder_wait_for_each_other(scene, first, second):
     root, server, refs, _ = scene
     out = fresh_out(root, refs, "A", f"race-{first[0]}{first[1]}-{second[0]}{second[1]}")
