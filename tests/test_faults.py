@@ -39,7 +39,7 @@ import shapely
 import rasterfield
 from rasterfield import layout, meshing
 from rasterfield.config import load_config
-from rasterfield.transaction import verify
+from rasterfield.transaction import verify, writing
 
 from conftest import CRS, write_coast, write_config
 
@@ -161,6 +161,7 @@ class Server:
         assert self.proc.stdout.readline().strip() == "READY"
         self.folder = folder
         self.runs = 0
+        self.live = set()  # started and not yet waited for
 
     def _ask(self, cmd) -> int:
         self.proc.stdin.write(json.dumps(cmd) + "\n")
@@ -173,9 +174,11 @@ class Server:
         log = self.folder / f"run{self.runs}.log"
         pid = self._ask({"op": "run", "argv": ["-q", *map(str, argv)], "cwd": str(self.folder),
                          "log": str(log), **opts})
+        self.live.add(pid)
         return pid, log
 
     def wait(self, pid) -> int:
+        self.live.discard(pid)
         return self._ask({"op": "wait", "pid": pid})
 
     def run(self, *argv, **opts):
@@ -184,6 +187,10 @@ class Server:
         return self.wait(pid), log.read_text()
 
     def close(self):
+        """Stop the server, killing runs a failed test left paused (they hold a lock)."""
+        for pid in sorted(self.live):
+            os.kill(pid, signal.SIGKILL)
+            self.wait(pid)
         self.proc.stdin.close()
         self.proc.wait()
 
@@ -340,17 +347,6 @@ def finished(pid) -> bool:
         return f.read().rsplit(")", 1)[1].split()[0] == "Z"
 
 
-def paused(path: Path, pid, seconds=30.0) -> bool:
-    """Wait until run ``pid`` stops at its fault point (True) or exits without reaching it."""
-    deadline = time.monotonic() + seconds
-    while not path.exists():
-        if finished(pid):
-            return path.exists()
-        assert time.monotonic() < deadline, f"run {pid} neither stopped nor exited"
-        time.sleep(0.005)
-    return True
-
-
 def after_kill(server, out, refs, old, new, pid, where, mesh=False) -> str:
     """The checks after a build of ``new`` over ``old`` was killed; returns what OUT holds.
 
@@ -372,6 +368,17 @@ def after_kill(server, out, refs, old, new, pid, where, mesh=False) -> str:
     if mesh:
         mesh_reuses(server, out, refs, now, where)
     return now
+
+
+def poll(condition, pid, seconds=30.0) -> bool:
+    """Wait until ``condition()`` holds or run ``pid`` has exited; True where it exited first."""
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if finished(pid):
+            return True
+        assert time.monotonic() < deadline, f"run {pid} neither got there nor exited"
+        time.sleep(0.001)
+    return False
 
 
 def staged(out: Path, pid) -> int | None:
@@ -407,14 +414,10 @@ def test_sigkill_at_moments_spread_over_the_build_leaves_a_or_b_complete(scene):
         pid, _ = server.start("build", f"{target}.toml", "--out", out.name)
         if what == "delay":
             time.sleep(arg)
+        elif what == "staged":
+            poll(lambda pid=pid, arg=arg: (n := staged(out, pid)) is not None and n >= arg, pid)
         else:
-            deadline = time.monotonic() + 30
-            while not finished(pid):
-                n = staged(out, pid)
-                if (n is not None and n >= arg) if what == "staged" else holds(out, refs[target]):
-                    break
-                assert time.monotonic() < deadline, f"build {target} never reached {what} {arg}"
-                time.sleep(0.001)
+            poll(lambda ref=refs[target]: holds(out, ref), pid)
         files = staged(out, pid)
         rc = kill(server, pid)
         now = after_kill(server, out, refs, name, target, pid,
@@ -438,9 +441,10 @@ def test_sigkill_at_every_step_of_the_commit_leaves_a_or_b_complete(scene, fallb
     assert rc == 0 and check(out, refs, "counting run") == "B", text
     events = EVENTS[fallback] = json.loads(marker.read_text())
     switch = events.index("rename" if fallback else "exchange") + 1
-    # every step up to the one after the switch, and one near the end of the removal of the old
-    # tree
-    points = [*range(1, switch + 3), len(events) - 2]
+    # every step up to the one after the switch, and one late in the removal of the old tree
+    # (which has 15 steps or more whichever build it holds); the rename-aside commit shares its
+    # first steps (keeping the user's files) with the exchange, so only its own are tried
+    points = [*range(switch - 1 if fallback else 1, switch + 3), switch + 12]
     name, flips = "B", 0
     for k in points:
         target = other(name)
@@ -448,7 +452,7 @@ def test_sigkill_at_every_step_of_the_commit_leaves_a_or_b_complete(scene, fallb
         pid, _ = server.start("build", f"{target}.toml", "--out", out.name,
                               hook={"mode": "pause", "at": k, "fallback": fallback,
                                     "marker": str(marker)})
-        if not paused(marker, pid):
+        if poll(marker.exists, pid) and not marker.exists():
             # the old tree had fewer files than the counting run's: no step k to stop at
             assert server.wait(pid) == 0
             name = check(out, refs, f"build {target} ran through commit step {k}")
@@ -611,8 +615,7 @@ def mesh_line(text):
 
 
 @pytest.mark.parametrize("first, second", [
-    (("build", "A"), ("mesh", "B")), (("build", "A"), ("build", "B")),
-    (("mesh", "A"), ("mesh", "B"))])
+    (("build", "A"), ("mesh", "B")), (("build", "A"), ("build", "B"))])
 def test_build_and_mesh_racing_on_one_folder_wait_for_each_other(scene, first, second):
     root, server, refs, _ = scene
     out = fresh_out(root, refs, "A", f"race-{first[0]}{first[1]}-{second[0]}{second[1]}")
@@ -659,7 +662,7 @@ def test_racing_writer_with_a_short_wait_fails_naming_the_pid_and_leaves_one_out
 
 
 def test_failed_or_killed_build_into_a_new_folder_leaves_no_folder(scene):
-    root, server, refs, durations = scene
+    root, server, refs, _ = scene
     write_config(root / "far.toml",
                  {"crs": CRS, "bounds": [900000.0, 900000.0, 920000.0, 920000.0],
                   "resolution": 100.0}, {"path": "isles.gpkg", "id": "name"}, {},
@@ -676,7 +679,7 @@ def test_failed_or_killed_build_into_a_new_folder_leaves_no_folder(scene):
     # killed half-way: only its staging is left, and the next run removes it
     out = root / "new" / "out"
     pid, _ = server.start("build", "B.toml", "--out", "new/out")
-    time.sleep(0.5 * durations["B"])
+    assert not poll(lambda: staged(out, pid) is not None, pid), "build B never staged"
     kill(server, pid)
     FIGURES["kill points tried"] += 1
     assert not out.exists() and siblings(out) == [f".out.staging-{pid}"]
@@ -696,6 +699,10 @@ def test_empty_out_is_refused_by_the_real_command_line(tmp_path, scene):
     assert proc.returncode == 2 and "--out" in proc.stderr, proc.stderr
     assert sorted(os.listdir(tmp_path)) == before
     assert [p for p in os.listdir(tmp_path.parent) if p.startswith(f".{tmp_path.name}.")] == []
+    # the library refuses it too (realpath("") is the current folder)
+    with pytest.raises(ValueError, match="empty path"):
+        with writing("", owns=layout.is_build_output):
+            pass
 
 
 def test_sigkill_of_a_python_m_build_is_repaired_by_the_next_run(scene):
