@@ -70,18 +70,20 @@ def test_every_criterion_matches_brute_force(tmp_path):
     got = {r.config.name: r for r in result.fields}
     tol = dict(rtol=1e-5, atol=1e-2)
 
-    np.testing.assert_allclose(got["coast"].criterion, d_all, **tol)
+    # every coastline criterion saturates at f_max = 400 (the ramp does beyond it)
+    np.testing.assert_allclose(got["coast"].criterion, np.minimum(d_all, 400.0), **tol)
     islands = np.stack([D["i1"], D["i2"], D["i3"]])
-    np.testing.assert_allclose(got["islands_only"].criterion, islands.min(0), **tol)
+    np.testing.assert_allclose(got["islands_only"].criterion, np.minimum(islands.min(0), 400.0),
+                               **tol)
 
     d_p, d_s = D["south"], D["north"]
-    f = (d_p + d_s) / 4
+    f = np.minimum((d_p + d_s) / 4, 400.0)
     f[(d_all < np.minimum(d_p, d_s)) | (d_all > 4 * 400.0)] = 400.0
     np.testing.assert_allclose(got["strait"].criterion, f, **tol)
     assert (got["strait"].criterion == 400.0).any() and (got["strait"].criterion < 300).any()
 
     srt = np.sort(islands, axis=0)
-    f = (srt[0] + srt[1]) / 3
+    f = np.minimum((srt[0] + srt[1]) / 3, 400.0)
     f[(d_all < srt[0]) | (d_all > 3 * 400.0)] = 400.0
     np.testing.assert_allclose(got["group"].criterion, f, **tol)
 

@@ -122,6 +122,34 @@ class Grid:
         """y of the cell centres, one per row, north first (float64, length ny)."""
         return self.ymax - (np.arange(self.ny) + 0.5) * self.resolution
 
+    @property
+    def box(self) -> "Box":
+        """The grid's own cells as a :class:`Box`."""
+        return Box(0, self.ny, 0, self.nx)
+
+    def window(self, box: "Box") -> "Grid":
+        """The grid of the cells of ``box`` (this grid's cell indices; it may reach beyond the
+        grid), with the same CRS, resolution and alignment: cell (i, j) of the window is cell
+        (box.row0 + i, box.col0 + j) of this grid."""
+        r = self.resolution
+        return Grid(self.xmin + box.col0 * r, self.ymax - box.row0 * r, r, box.shape, self.crs)
+
+    def boxes_of(self, bounds) -> np.ndarray:
+        """The cells that rectangles ``bounds`` (m, 4) ``(xmin, ymin, xmax, ymax)`` (CRS units)
+        touch, grown by one cell on every side, as (m, 4) int64 rows ``(row0, row1, col0,
+        col1)`` (half-open) of this grid's cell indices.
+
+        The extra cell keeps every cell that a rasterisation with ``all_touched=True`` may burn
+        for a line inside the rectangle, even one running along a cell edge.
+        """
+        b = np.asarray(bounds, dtype=float).reshape(-1, 4)
+        r = self.resolution
+        col0 = np.floor((b[:, 0] - self.xmin) / r) - 1
+        col1 = np.floor((b[:, 2] - self.xmin) / r) + 2
+        row0 = np.floor((self.ymax - b[:, 3]) / r) - 1
+        row1 = np.floor((self.ymax - b[:, 1]) / r) + 2
+        return np.column_stack([row0, row1, col0, col1]).astype(np.int64)
+
     def padded(self, cells: int) -> "Grid":
         """The grid grown by ``cells`` on every side (same CRS, resolution and alignment)."""
         r = self.resolution
@@ -138,6 +166,80 @@ class Grid:
         xmin, ymin, xmax, ymax = self.bounds
         return {"crs": self.crs.to_string(), "bounds": [xmin, ymin, xmax, ymax],
                 "resolution": self.resolution, "shape": [self.ny, self.nx]}
+
+
+@dataclass(frozen=True)
+class Box:
+    """A rectangle of cells of a grid: rows ``row0 <= i < row1``, columns ``col0 <= j < col1``,
+    in the grid's cell indices (negative or past its shape beyond its edges).
+
+    ``a & b`` is the intersection, ``a | b`` the smallest box holding both (an empty box adds
+    nothing), ``a.grown(k)`` the box grown by ``k`` cells on every side.
+    """
+
+    row0: int
+    row1: int
+    col0: int
+    col1: int
+
+    @classmethod
+    def bounding(cls, boxes) -> "Box":
+        """The smallest box holding the non-empty rows ``(row0, row1, col0, col1)`` of
+        ``boxes`` (m, 4); an empty box when there are none."""
+        b = np.asarray(boxes, dtype=np.int64).reshape(-1, 4)
+        b = b[(b[:, 1] > b[:, 0]) & (b[:, 3] > b[:, 2])]
+        if not len(b):
+            return EMPTY
+        return cls(int(b[:, 0].min()), int(b[:, 1].max()), int(b[:, 2].min()),
+                   int(b[:, 3].max()))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (max(0, self.row1 - self.row0), max(0, self.col1 - self.col0))
+
+    @property
+    def size(self) -> int:
+        """Number of cells."""
+        return self.shape[0] * self.shape[1]
+
+    @property
+    def empty(self) -> bool:
+        return self.size == 0
+
+    def grown(self, cells: int) -> "Box":
+        return Box(self.row0 - cells, self.row1 + cells, self.col0 - cells, self.col1 + cells)
+
+    def __and__(self, other: "Box") -> "Box":
+        return Box(max(self.row0, other.row0), min(self.row1, other.row1),
+                   max(self.col0, other.col0), min(self.col1, other.col1))
+
+    def __or__(self, other: "Box") -> "Box":
+        if other.empty:
+            return self
+        if self.empty:
+            return other
+        return Box(min(self.row0, other.row0), max(self.row1, other.row1),
+                   min(self.col0, other.col0), max(self.col1, other.col1))
+
+    def clip(self, boxes: np.ndarray) -> np.ndarray:
+        """Rows ``(row0, row1, col0, col1)`` of ``boxes`` (m, 4) intersected with this box
+        (empty ones have row1 <= row0 or col1 <= col0)."""
+        b = np.array(boxes, dtype=np.int64).reshape(-1, 4)
+        np.maximum(b[:, 0], self.row0, out=b[:, 0])
+        np.minimum(b[:, 1], self.row1, out=b[:, 1])
+        np.maximum(b[:, 2], self.col0, out=b[:, 2])
+        np.minimum(b[:, 3], self.col1, out=b[:, 3])
+        return b
+
+    def slices(self, inner: "Box") -> tuple[slice, slice]:
+        """Where ``inner`` (inside this box) lies in an array of this box's cells."""
+        if (inner & self) != inner:
+            raise ValueError(f"{inner} is not inside {self}")
+        return (slice(inner.row0 - self.row0, inner.row1 - self.row0),
+                slice(inner.col0 - self.col0, inner.col1 - self.col0))
+
+
+EMPTY = Box(0, 0, 0, 0)
 
 
 def projected_crs(crs) -> CRS:

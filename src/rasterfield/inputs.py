@@ -5,13 +5,22 @@ Shared by the raster pipeline (:mod:`rasterfield.pipeline`), the exact evaluator
 Coastlines outside the grid still shape distances inside it, so they are kept within a halo:
 the largest reach of any field (f_max for proximity, w_max = n f_max for strait and group
 fields), beyond which every criterion saturates.
+
+Each field is then computed only where it can act (:func:`plan_windows`): on the cells within
+its reach of its sets (its *box*), on an array that adds to the box only the cells holding the
+sources that can decide a value in it (source-bounded halos; no coastline beyond the grid, no
+halo). Everywhere else the field is f_max without a transform. Because the transforms are exact,
+this gives the same numbers as computing every field on the whole grid grown by the halo;
+``prepare(config, windows=False)`` (or ``RASTERFIELD_FULL_HALO=1`` in the environment) does the
+latter, and is kept only for tests and benchmarks that check this.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
@@ -20,7 +29,7 @@ from rasterfield import criteria
 from rasterfield.coastlines import (Coastlines, outside_message, read_coastlines,
                                     read_gshhs_coastlines)
 from rasterfield.config import Config, ConfigError
-from rasterfield.grid import Grid, check_memory, scale_factor, stereographic_crs
+from rasterfield.grid import EMPTY, Box, Grid, check_memory, scale_factor, stereographic_crs
 from rasterfield.timing import Timings
 
 log = logging.getLogger(__name__)
@@ -30,9 +39,28 @@ log = logging.getLogger(__name__)
 BYTES_PER_CELL = 32
 
 
+@dataclass(frozen=True)
+class FieldWindow:
+    """Where one field is computed, in the output grid's cell indices.
+
+    ``box``: the cells where the field can differ from f_max (empty: nowhere; the field is then
+    f_max without a transform). ``array``: the cells its transforms run on, the box and the
+    cells holding the sources that can decide a value in it (it may reach beyond the grid).
+    """
+
+    box: Box
+    array: Box
+
+
 @dataclass
 class Inputs:
-    """Everything the fields are computed from."""
+    """Everything the fields are computed from.
+
+    ``work`` is the grid grown by ``halo`` cells (the largest reach of any field): coastlines
+    beyond it are not read. ``windows`` maps each field's name to its :class:`FieldWindow`,
+    ``all_array`` is where the distance to all coastlines is computed (the union of what the
+    fields need; empty when no field reads it).
+    """
 
     config: Config
     grid: Grid
@@ -41,26 +69,35 @@ class Inputs:
     coastlines: Coastlines | None
     sets: dict
     skipped: dict
+    windows: dict = field(default_factory=dict)
+    all_array: Box = EMPTY
 
 
-def prepare(config: Config, timings: Timings | None = None) -> Inputs:
-    """Grid, halo, coastlines and sets of a config, checked before any grid is allocated.
+def prepare(config: Config, timings: Timings | None = None,
+            windows: bool | None = None) -> Inputs:
+    """Grid, halo, coastlines, sets and the window of every field, checked before any grid is
+    allocated.
+
+    ``windows=False`` computes every coastline field on the whole grid grown by the halo (what
+    the windows are tested against; not for production use); the default, None, takes it from
+    the environment: windows unless ``RASTERFIELD_FULL_HALO=1``.
 
     Raises ConfigError for sets that name ids not in the file or that come out empty, and
     GridError for a bad grid or one too large for the available memory.
     """
     timings = timings or Timings()
+    if windows is None:
+        windows = os.environ.get("RASTERFIELD_FULL_HALO", "") != "1"
     g = config.grid
     grid = grid_of(g)
     reach = max(f.cutoff for f in config.fields) if g.halo is None else g.halo
     if config.coastlines is None:
         reach = 0.0
-    k = scale_factor(grid)
-    if k is not None:
-        reach *= float(max(k[0, 0], k[-1, 0], k[0, -1], k[-1, -1]))  # true -> projected
-    halo = math.ceil(reach / grid.resolution) + 1 if reach > 0 else 0
+    k_max = _scale_max(grid)
+    halo = math.ceil(reach * k_max / grid.resolution) + 1 if reach > 0 else 0
     work = grid.padded(halo)
-    check_memory(work.size, BYTES_PER_CELL,
+    # windows never exceed the padded grid, but are known only once the coastlines are read
+    check_memory(work.size if not windows else grid.size, BYTES_PER_CELL,
                  f"grid {grid.ny} x {grid.nx} with a halo of {halo} cells "
                  f"({halo * grid.resolution:g} CRS units; set [grid] halo to limit it)")
     coast, sets, skipped = None, {}, {}
@@ -79,7 +116,77 @@ def prepare(config: Config, timings: Timings | None = None) -> Inputs:
                  skipped or "none")
         for fc in config.fields:
             criteria.of(fc).validate(fc, sets, coast.ids)
-    return Inputs(config, grid, work, halo, coast, sets, skipped)
+    inputs = Inputs(config, grid, work, halo, coast, sets, skipped)
+    inputs.windows, inputs.all_array = plan_windows(inputs, full_halo=not windows)
+    largest = max([w.array.size for w in inputs.windows.values()] + [inputs.all_array.size])
+    if windows:
+        check_memory(largest, BYTES_PER_CELL,
+                     f"grid {grid.ny} x {grid.nx}: the largest array a field is computed on")
+    return inputs
+
+
+def plan_windows(inputs: Inputs, full_halo: bool = False) -> tuple[dict, Box]:
+    """The :class:`FieldWindow` of every field and where the distance to all coastlines is
+    needed.
+
+    A coastline field can differ from f_max only within its reach (``Criterion.reach``, true
+    length) of every set it reads (``Criterion.box``): its box is the grid cells within that
+    reach of the bounding boxes of those sets' coastlines. A value in the box can be decided
+    only by sources within the reach of the box, so its array is the box plus, for every
+    coastline of its sets, the part of its bounding box in reach of the box (source-bounded:
+    no coastline out there, no halo). The distance to all coastlines is computed once, on the
+    smallest box that holds the arrays of the fields that read it and every coastline in their
+    reach. All boxes are clipped to the padded grid (no source lies beyond it).
+
+    Lengths become cells with the largest scale factor over the grid (stereographic grids), one
+    cell more for cells whose distance ties the reach. With ``full_halo`` every coastline field
+    gets the whole grid as box and the padded grid as array (as before windows existed).
+
+    Returns ``(windows, all_array)``: field name -> FieldWindow, and a Box (empty when no field
+    reads the distance to all coastlines). Boxes are in the output grid's cell indices.
+    """
+    grid, config = inputs.grid, inputs.config
+    h = inputs.halo
+    padded = Box(-h, grid.ny + h, -h, grid.nx + h)
+    windows, all_array = {}, EMPTY
+    coast = inputs.coastlines
+    if coast is not None and len(coast):
+        boxes = padded.clip(grid.boxes_of(shapely.bounds(coast.lines)))
+        everything = np.arange(len(coast))
+    k_max = _scale_max(grid)
+    for fc in config.fields:
+        c = criteria.of(fc)
+        if c.needs != "coastlines":
+            windows[fc.name] = FieldWindow(grid.box, grid.box)
+            continue
+        if full_halo:
+            windows[fc.name] = FieldWindow(grid.box, padded)
+            if c.reads_all(fc):
+                all_array = padded
+            continue
+        cells = math.ceil(c.reach(fc) * k_max / grid.resolution) + 1
+        members = [inputs.sets[s] for s in c.sets(fc).values()] or [everything]
+        near = [Box.bounding(boxes[m]).grown(cells) for m in members]
+        box = c.box(fc, near) & grid.box
+        if box.empty:
+            windows[fc.name] = FieldWindow(EMPTY, EMPTY)
+            continue
+        reach = box.grown(cells)
+        sources = np.unique(np.concatenate(members))
+        array = box | Box.bounding(reach.clip(boxes[sources]))
+        windows[fc.name] = FieldWindow(box, array)
+        if c.reads_all(fc):
+            all_array = all_array | array | Box.bounding(reach.clip(boxes))
+    return windows, all_array
+
+
+def _scale_max(grid: Grid) -> float:
+    """The largest scale factor (projected per true length) over the grid: at a corner, as it
+    grows away from the centre of a stereographic grid; 1 on other grids."""
+    k = scale_factor(grid)
+    if k is None:
+        return 1.0
+    return float(max(k[0, 0], k[-1, 0], k[0, -1], k[-1, -1]))
 
 
 def grid_of(g) -> Grid:

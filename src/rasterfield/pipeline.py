@@ -1,8 +1,9 @@
 """The raster pipeline: inputs -> rasters -> distances -> criteria -> ramps -> min -> outputs.
 
-Every raster is computed on the work grid (the output grid grown by the halo of
-:func:`rasterfield.inputs.prepare`) and cropped to the output grid; each criterion module
-(:mod:`rasterfield.criteria`) computes its own field from a :class:`Work`.
+Each field is computed on its own window (:func:`rasterfield.inputs.plan_windows`: the cells
+where it can act and the sources that can decide them) and placed onto the output grid, f_max
+elsewhere; each criterion module (:mod:`rasterfield.criteria`) computes its own field from a
+:class:`FieldWork`, which :class:`Work` hands it.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from rasterfield import criteria, layout
 from rasterfield.config import Config, FieldConfig
-from rasterfield.grid import Grid
+from rasterfield.grid import Box, Grid
 from rasterfield.inputs import Inputs, prepare
 from rasterfield.sizefield import final_size, floor_of, gradation, ramp
 from rasterfield.timing import Timings, peak_memory
@@ -27,49 +28,39 @@ log = logging.getLogger(__name__)
 
 
 class Work:
-    """What a criterion computes its field from: the work grid, the coastline sets as lines,
-    masks and distances on it, and the depth on the output grid.
-
-    The distance to all coastlines is computed once and shared by every field (do not modify
-    it); everything else is computed when asked and not kept.
+    """What the fields of one build share: the inputs, the distance to all coastlines (computed
+    once, on :attr:`Inputs.all_array`, when a field first reads it) and the depth; hands each
+    field its window (:meth:`window`).
     """
 
     def __init__(self, inputs: Inputs, timings: Timings):
         self.inputs = inputs
-        self.grid = inputs.work
         self.out = inputs.grid
-        h = inputs.halo
-        self._crop = (slice(h, h + self.out.ny), slice(h, h + self.out.nx))
         self._timings = timings
         self._d_all = None
         self._depth = None
 
-    def lines(self, set_name: str | None = None) -> np.ndarray:
-        """The coastlines of a set (all of them for None), shapely lines in the grid CRS."""
-        coast = self.inputs.coastlines
-        return coast.lines if set_name is None else coast.lines[self.inputs.sets[set_name]]
+    def window(self, fc: FieldConfig) -> "FieldWork":
+        """What field ``fc`` is computed from: its window of the grid."""
+        return FieldWork(self, fc, self.inputs.windows[fc.name])
 
-    def mask(self, set_name: str | None = None) -> np.ndarray:
-        """Source cells of a set on the work grid (bool)."""
-        from rasterfield import rasterize
+    def distance_to_all(self) -> tuple[np.ndarray, Box]:
+        """Distance (float32, true lengths) to all coastlines on the box ``Inputs.all_array``
+        of the output grid's cells, and that box (shared: do not modify)."""
+        from rasterfield import distance, rasterize
 
-        return rasterize.source_mask(self.lines(set_name), self.grid)
-
-    def distance(self, set_name: str | None = None) -> np.ndarray:
-        """Distance (float32, true lengths) on the work grid to the coastlines of a set, or to
-        all coastlines for None (shared: do not modify)."""
-        from rasterfield import distance
-
-        if set_name is not None:
-            return distance.distance(self.mask(set_name), self.grid)
+        box = self.inputs.all_array
         if self._d_all is None:
+            grid = self.out.window(box)
             with self._timings.stage("rasterize + distance (all coastlines)"):
-                self._d_all = distance.distance(self.mask(), self.grid)
-        return self._d_all
+                self._d_all = distance.distance(
+                    rasterize.source_mask(self.inputs.coastlines.lines, grid), grid)
+        return self._d_all, box
 
-    def crop(self, a: np.ndarray) -> np.ndarray:
-        """The output grid's part of a work-grid array (a view)."""
-        return a[self._crop]
+    @property
+    def all_cells(self) -> int:
+        """Cells the distance to all coastlines was computed on (0 when no field read it)."""
+        return 0 if self._d_all is None else self._d_all.size
 
     def depth(self):
         """The DEM on the output grid and its report (bathymetry criteria need no halo: they
@@ -79,6 +70,67 @@ class Work:
 
             self._depth = depth_of(self.inputs.config, self.out)
         return self._depth
+
+
+class FieldWork:
+    """One field's window: what its criterion computes it from.
+
+    ``grid`` is the array the field's transforms run on (its box of the output grid and the
+    cells holding the sources that can decide a value there); ``box`` the output-grid cells
+    where the field can differ from f_max; ``out`` the output grid. Masks and distances are
+    computed when asked and not kept.
+    """
+
+    def __init__(self, work: Work, fc: FieldConfig, window):
+        self._work = work
+        self.fc = fc
+        self.window = window
+        self.out = work.out
+        self.box = window.box
+        self.grid = work.out.window(window.array)
+
+    def lines(self, set_name: str | None = None) -> np.ndarray:
+        """The coastlines of a set (all of them for None), shapely lines in the grid CRS."""
+        inputs = self._work.inputs
+        coast = inputs.coastlines
+        return coast.lines if set_name is None else coast.lines[inputs.sets[set_name]]
+
+    def mask(self, set_name: str | None = None) -> np.ndarray:
+        """Source cells of a set on the window's grid (bool)."""
+        from rasterfield import rasterize
+
+        return rasterize.source_mask(self.lines(set_name), self.grid)
+
+    def distance(self, set_name: str | None = None) -> np.ndarray:
+        """Distance (float32, true lengths) on the window's grid to the coastlines of a set, or
+        to all coastlines for None (a view of the shared grid: do not modify; exact on the box,
+        where it is needed, only)."""
+        from rasterfield import distance
+
+        if set_name is not None:
+            return distance.distance(self.mask(set_name), self.grid)
+        d_all, box = self._work.distance_to_all()
+        return d_all[box.slices(self.window.array)]
+
+    def crop(self, a: np.ndarray) -> np.ndarray:
+        """A window-grid array placed onto the output grid: its box, f_max of the field
+        elsewhere (where nothing can change it). float32, a new array."""
+        f = np.full(self.out.shape, np.float32(self.fc.f_max), np.float32)
+        f[self.out.box.slices(self.box)] = a[self.window.array.slices(self.box)]
+        return f
+
+    def depth(self):
+        """The DEM on the output grid and its report (:meth:`Work.depth`)."""
+        return self._work.depth()
+
+    def report(self) -> dict:
+        """The field's window and work cells, for ``build.json``."""
+        w = self.window
+        if w.box.empty:
+            return {"window": None, "work_cells": 0}
+        return {"window": {"bounds": list(self.out.window(w.box).bounds), "cells": w.box.size},
+                "work_cells": w.array.size,
+                "work_bounds": list(self.grid.bounds)}
 
 
 @dataclass
@@ -94,18 +146,26 @@ class FieldResult:
     seconds: float = 0.0
 
 
-def iter_fields(inputs: Inputs, timings: Timings | None = None):
+def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | None = None):
     """Compute the fields one after the other, yielding a :class:`FieldResult` for each.
 
-    Only one field's grids are alive at a time (plus the distance to all coastlines, which every
-    coastline field shares), which keeps peak memory per cell constant in the number of fields.
+    Each field is computed on its window (:func:`rasterfield.inputs.plan_windows`) and is
+    f_max elsewhere. Only one field's grids are alive at a time (plus the distance to all
+    coastlines, which the coastline fields share, in ``work``), which keeps peak memory per
+    cell constant in the number of fields.
     """
     timings = timings or Timings()
-    work = Work(inputs, timings)
+    work = work or Work(inputs, timings)
     for fc in inputs.config.fields:
         t0 = time.perf_counter()
         with timings.stage(f"field {fc.name!r} ({fc.criterion})"):
-            f, info = criteria.of(fc).raster(fc, work)
+            window = work.window(fc)
+            if window.box.empty:
+                # no coastline of its sets within its reach of the grid: f_max everywhere
+                f, info = np.full(inputs.grid.shape, np.float32(fc.f_max), np.float32), {}
+            else:
+                f, info = criteria.of(fc).raster(fc, window)
+            info = {**info, **window.report()}
             size = ramp(f, fc.f_min, fc.f_max, fc.size_min, fc.size_max)
         yield FieldResult(fc, f, size, info, time.perf_counter() - t0)
         del f, size  # before the next field allocates its own
@@ -122,6 +182,7 @@ class SizeGrid:
     fields: list
     inputs: Inputs
     timings: Timings
+    work_cells: dict
 
 
 def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
@@ -136,7 +197,10 @@ def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
     inputs = inputs or prepare(config, timings)
     size = np.full(inputs.grid.shape, np.inf, np.float32)
     summaries = []
-    for result in iter_fields(inputs, timings):
+    work = Work(inputs, timings)
+    field_cells = {}
+    for result in iter_fields(inputs, timings, work):
+        field_cells[result.config.name] = result.info["work_cells"]
         np.minimum(size, result.size, out=size)
         summaries.append(result if keep_fields else _summary(result))
         if sink is not None:
@@ -147,7 +211,20 @@ def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
     if config.size.gradation:
         with timings.stage("gradation"):
             gradation(size, inputs.grid.resolution, config.size.gradation)
-    return SizeGrid(inputs.grid, size, floor, summaries, inputs, timings)
+    return SizeGrid(inputs.grid, size, floor, summaries, inputs, timings,
+                    _work_cells(field_cells, work))
+
+
+def _work_cells(field_cells: dict, work: Work) -> dict:
+    """Cells the transforms ran on: per field, for the distance to all coastlines, in total
+    and the largest single array."""
+    all_box = work.inputs.all_array
+    return {"fields": field_cells,
+            "distance_to_all": {"cells": work.all_cells,
+                                **({"bounds": list(work.out.window(all_box).bounds)}
+                                   if work.all_cells else {})},
+            "total": sum(field_cells.values()) + work.all_cells,
+            "largest": max([*field_cells.values(), work.all_cells])}
 
 
 def _summary(result: FieldResult) -> dict:
@@ -226,7 +303,8 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         "grid": grid.to_dict(),
         "halo_cells": inputs.halo,
         "cells": grid.size,
-        "work_cells": inputs.work.size,
+        "work_cells": result.work_cells["total"],
+        "work_cells_detail": result.work_cells,
         "floor": result.floor,
         "size": {"min": float(size.min()), "median": float(np.median(_sample(size))),
                  "max": float(size.max())},
@@ -241,7 +319,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         "total_s": time.perf_counter() - t_start,
         "peak_memory_bytes": peak_memory(),
     }
-    report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / inputs.work.size
+    report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / grid.size
     written = [f for f in layout.build_files(config, plot) if f != layout.BUILD_JSON]
     report["manifest"] = manifest(folder, written)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))

@@ -94,13 +94,30 @@ class Criterion:
         """How far (true length) a coastline can change the field: beyond it f = f_max."""
         return 0.0
 
+    def box(self, fc: FieldConfig, near: list):
+        """The cells where the field can differ from f_max (a :class:`rasterfield.grid.Box`),
+        from ``near``: for each set of :meth:`sets` (or all coastlines when it names none), the
+        box of the cells within :meth:`reach` of its coastlines. By default within reach of
+        every set: override for a criterion that can act near any one of them."""
+        box = near[0]
+        for b in near[1:]:
+            box = box & b
+        return box
+
+    def reads_all(self, fc: FieldConfig) -> bool:
+        """Whether the raster computation reads the distance to all coastlines (the cut-off of
+        a width, or a proximity to no set in particular)."""
+        return self.is_width or not self.sets(fc)
+
     def validate(self, fc: FieldConfig, sets: dict, ids) -> None:
         """Checks on the coastlines the sets resolved to (positions into ``ids``), once for the
         raster and the exact side."""
 
     def raster(self, fc: FieldConfig, work) -> tuple[Any, dict]:
         """The criterion f on the output grid (float32, true lengths) and a report dict;
-        ``work`` is the pipeline's :class:`rasterfield.pipeline.Work`."""
+        ``work`` is the pipeline's :class:`rasterfield.pipeline.FieldWork`, the field's window.
+        A coastline criterion saturates at f_max (the ramp does beyond it), so that only the
+        sources within its reach can change it."""
         raise NotImplementedError
 
     def exact_plan(self, fc: FieldConfig, ev):

@@ -31,8 +31,13 @@ def nearest_outside(d_all, *d_sets) -> np.ndarray:
 
 
 def width_criterion(w, n, f_max, outside, d_all) -> np.ndarray:
-    """f1 = w / n (Eq. 13) with the cut-off of Sec. 3.5, in place in ``w``."""
+    """f1 = w / n (Eq. 13) with the cut-off of Sec. 3.5, clipped at f_max, in place in ``w``.
+
+    Clipped because the ramp saturates there anyway, and then only distances below w_max can
+    change f: the windows of :func:`rasterfield.inputs.plan_windows` rely on it.
+    """
     w /= np.float32(n)
+    np.minimum(w, np.float32(f_max), out=w)
     return cut_off(w, outside, d_all, n * f_max, f_max)
 
 

@@ -1,5 +1,5 @@
 """Proximity: f0 = d(x), the distance to the nearest coastline of the whole collection or of one
-set (Eq. 8). Its reach is f_max: beyond it the ramp saturates."""
+set (Eq. 8). Its reach is f_max: beyond it the ramp saturates, and f is clipped there."""
 
 from __future__ import annotations
 
@@ -24,8 +24,10 @@ class Proximity(Criterion):
         return 1.0
 
     def raster(self, fc, work):
-        # no copy of the shared distance grid: neither the ramp nor the writers change f
-        return work.crop(proximity(work.distance(fc.params["set"]))), {}
+        # crop() copies, so the shared distance to all coastlines is not changed; f saturates
+        # at f_max, which the windows rely on (nothing beyond f_max of the set can change it)
+        f = work.crop(proximity(work.distance(fc.params["set"])))
+        return np.minimum(f, np.float32(fc.f_max), out=f), {}
 
     def exact_plan(self, fc, ev):
         return {"near": ev.index(ev.positions(fc, fc.params["set"]))}
