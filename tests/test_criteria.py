@@ -4,7 +4,6 @@ kd-tree per coastline over the centres of the cells it crosses (rasterised on it
 import numpy as np
 import pytest
 import shapely
-from rasterio import features
 from scipy import spatial
 
 from rasterfield.pipeline import size_grid
@@ -36,14 +35,17 @@ def scene(tmp_path, fields, sets=None):
 
 
 def reference_distances(work, geoms):
-    """Distance (CRS units) from every work-grid cell centre to each coastline, by kd-tree."""
+    """Distance (CRS units) from every work-grid cell centre to each coastline, by kd-tree over
+    the centres of the cells whose closed square the coastline touches (shapely predicates)."""
     xs, ys = np.meshgrid(work.x, work.y)
     cells = np.column_stack([xs.ravel(), ys.ravel()])
+    half = work.resolution / 2
+    squares = shapely.box(cells[:, 0] - half, cells[:, 1] - half, cells[:, 0] + half,
+                          cells[:, 1] + half)
     out = {}
     for name, g in geoms.items():
         line = g.boundary if g.geom_type == "Polygon" else g
-        mask = features.rasterize([(line, 1)], out_shape=work.shape, transform=work.transform,
-                                  all_touched=True, dtype=np.uint8).astype(bool)
+        mask = shapely.intersects(squares, line).reshape(work.shape)
         tree = spatial.cKDTree(cells[mask.ravel()])
         out[name] = tree.query(cells)[0].reshape(work.shape)
     return out

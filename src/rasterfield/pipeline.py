@@ -39,6 +39,19 @@ class Work:
         self._timings = timings
         self._d_all = None
         self._depth = None
+        self._sources = None
+
+    def sources(self):
+        """The source cells of every coastline (:class:`rasterfield._burn.Sources`), found
+        once, in the output grid's frame, within the padded grid."""
+        if self._sources is None:
+            from rasterfield._burn import Sources
+
+            h, grid = self.inputs.halo, self.out
+            with self._timings.stage("source cells"):
+                self._sources = Sources(self.inputs.coastlines.lines, grid,
+                                        Box(-h, grid.ny + h, -h, grid.nx + h))
+        return self._sources
 
     def window(self, fc: FieldConfig) -> "FieldWork":
         """What field ``fc`` is computed from: its window of the grid."""
@@ -47,14 +60,13 @@ class Work:
     def distance_to_all(self) -> tuple[np.ndarray, Box]:
         """Distance (float32, true lengths) to all coastlines on the box ``Inputs.all_array``
         of the output grid's cells, and that box (shared: do not modify)."""
-        from rasterfield import distance, rasterize
+        from rasterfield import distance
 
         box = self.inputs.all_array
         if self._d_all is None:
-            grid = self.out.window(box)
-            with self._timings.stage("rasterize + distance (all coastlines)"):
-                self._d_all = distance.distance(
-                    rasterize.source_mask(self.inputs.coastlines.lines, grid), grid)
+            sources = self.sources()
+            with self._timings.stage("distance (all coastlines)"):
+                self._d_all = distance.distance(sources.mask(box), self.out.window(box))
         return self._d_all, box
 
     @property
@@ -96,10 +108,16 @@ class FieldWork:
         return coast.lines if set_name is None else coast.lines[inputs.sets[set_name]]
 
     def mask(self, set_name: str | None = None) -> np.ndarray:
-        """Source cells of a set on the window's grid (bool)."""
-        from rasterfield import rasterize
+        """Source cells of a set (all coastlines for None) on the window's grid (bool): the
+        cells the coastlines touch (:mod:`rasterfield._burn`), the same in every window."""
+        members = None if set_name is None else self._work.inputs.sets[set_name]
+        return self._work.sources().mask(self.window.array, members)
 
-        return rasterize.source_mask(self.lines(set_name), self.grid)
+    def labels(self, set_name: str):
+        """The coastlines of a set as a label raster on the window's grid, as
+        :func:`rasterfield.rasterize.label_raster` gives it: ``(labels, shared_index,
+        shared_label)``, coastline k of the set labelled k + 1."""
+        return self._work.sources().labels(self.window.array, self._work.inputs.sets[set_name])
 
     def distance(self, set_name: str | None = None) -> np.ndarray:
         """Distance (float32, true lengths) on the window's grid to the coastlines of a set, or

@@ -37,10 +37,9 @@ class Group(Criterion):
         return 2.0 / fc.params["n"]  # f = (d1 + d2) / n
 
     def raster(self, fc, work):
-        from rasterfield import distance, rasterize
+        from rasterfield import distance
 
-        labels, shared_index, shared_label = rasterize.label_raster(work.lines(fc.params["set"]),
-                                                                    work.grid)
+        labels, shared_index, shared_label = work.labels(fc.params["set"])
         d1, d2, info = distance.nearest_distinct(labels, work.grid, shared_index, shared_label)
         del labels
         d_all = work.distance()
