@@ -210,7 +210,9 @@ def test_build_json_reports_windows_and_work_cells(tmp_path):
     grid = inputs.grid
     for f in report["fields"]:
         w = inputs.windows[f["name"]]
-        assert f["work_cells"] == w.array.size == detail["fields"][f["name"]]
+        # a proximity to all coastlines only reads the shared distance grid
+        own = 0 if f["criterion"] == "proximity" and f["name"] == "coast" else w.array.size
+        assert f["work_cells"] == own == detail["fields"][f["name"]]
         if w.box.empty:
             assert f["window"] is None
         else:

@@ -100,6 +100,7 @@ class FieldWork:
         self.out = work.out
         self.box = window.box
         self.grid = work.out.window(window.array)
+        self._rasterised = False  # whether the field ran transforms of its own
 
     def lines(self, set_name: str | None = None) -> np.ndarray:
         """The coastlines of a set (all of them for None), shapely lines in the grid CRS."""
@@ -111,12 +112,14 @@ class FieldWork:
         """Source cells of a set (all coastlines for None) on the window's grid (bool): the
         cells the coastlines touch (:mod:`rasterfield._burn`), the same in every window."""
         members = None if set_name is None else self._work.inputs.sets[set_name]
+        self._rasterised = True
         return self._work.sources().mask(self.window.array, members)
 
     def labels(self, set_name: str):
         """The coastlines of a set as a label raster on the window's grid, as
         :func:`rasterfield.rasterize.label_raster` gives it: ``(labels, shared_index,
         shared_label)``, coastline k of the set labelled k + 1."""
+        self._rasterised = True
         return self._work.sources().labels(self.window.array, self._work.inputs.sets[set_name])
 
     def distance(self, set_name: str | None = None) -> np.ndarray:
@@ -142,12 +145,13 @@ class FieldWork:
         return self._work.depth()
 
     def report(self) -> dict:
-        """The field's window and work cells, for ``build.json``."""
+        """The field's window and work cells (those of the transforms it ran itself; a field
+        that only reads the shared distance to all coastlines has none), for ``build.json``."""
         w = self.window
         if w.box.empty:
             return {"window": None, "work_cells": 0}
         return {"window": {"bounds": list(self.out.window(w.box).bounds), "cells": w.box.size},
-                "work_cells": w.array.size,
+                "work_cells": w.array.size if self._rasterised else 0,
                 "work_bounds": list(self.grid.bounds)}
 
 
