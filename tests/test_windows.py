@@ -246,7 +246,10 @@ def test_touched_cells_are_the_closed_squares_a_line_meets():
               shapely.LineString([(2050, 6100), (2050, 8800)]),
               shapely.Point(3000, 7000).buffer(400, quad_segs=4).exterior,
               shapely.MultiLineString([[(1100, 6200), (1500, 6600)], [(4500, 6100),
-                                                                      (4520, 6130)]])]
+                                                                      (4520, 6130)]]),
+              # far longer than the box: only its cells inside the box come out
+              shapely.LineString([(-1e6, 8000), (1e6, 7000)]),
+              shapely.LineString([(3020, -1e6), (3090, 1e6)])]
     box = Box(-3, 63, -2, 82)
     row, col, line = touched_cells(np.array(lines, dtype=object), grid, box)
     expected = closed_square_cells(lines, grid, box)

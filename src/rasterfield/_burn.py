@@ -53,11 +53,14 @@ def touched_cells(lines, grid: Grid, within: Box) -> tuple[np.ndarray, np.ndarra
     u0, u1 = np.where(flip, u1, u0), np.where(flip, u0, u1)
     v0, v1 = np.where(flip, v1, v0), np.where(flip, v0, v1)
 
-    # columns whose closed strip [j, j + 1] meets [u0, u1]
-    j0 = np.ceil(u0).astype(np.int64) - 1
-    n_cols = np.floor(u1).astype(np.int64) - j0 + 1
-    keep = (j0 + n_cols > within.col0) & (j0 < within.col1)
-    keep &= (np.maximum(v0, v1) >= within.row0 - 1) & (np.minimum(v0, v1) <= within.row1 + 1)
+    # columns whose closed strip [j, j + 1] meets [u0, u1], and only those inside ``within``
+    # (a long segment of a far coastline would otherwise make millions of them)
+    with np.errstate(invalid="ignore"):
+        j0 = np.maximum(np.ceil(u0) - 1, within.col0 - 1).astype(np.int64)
+        j1 = np.minimum(np.floor(u1), within.col1).astype(np.int64)
+    n_cols = j1 - j0 + 1
+    keep = (n_cols > 0) & (np.maximum(v0, v1) >= within.row0 - 1)
+    keep &= np.minimum(v0, v1) <= within.row1 + 1
     u0, v0, u1, v1, seg_line, j0, n_cols = (a[keep] for a in (u0, v0, u1, v1, seg_line, j0,
                                                                n_cols))
     seg = np.repeat(np.arange(len(u0)), n_cols)
@@ -72,9 +75,9 @@ def touched_cells(lines, grid: Grid, within: Box) -> tuple[np.ndarray, np.ndarra
         va = np.where(vertical, v0[seg], v0[seg] + ((a - u0[seg]) * dv) / du)
         vb = np.where(vertical, v1[seg], v0[seg] + ((b - u0[seg]) * dv) / du)
     lo, hi = np.minimum(va, vb), np.maximum(va, vb)
-    # rows whose closed strip [i, i + 1] meets [lo, hi]
-    i0 = np.ceil(lo).astype(np.int64) - 1
-    n_rows = np.floor(hi).astype(np.int64) - i0 + 1
+    # rows whose closed strip [i, i + 1] meets [lo, hi], inside ``within``
+    i0 = np.maximum(np.ceil(lo) - 1, within.row0 - 1).astype(np.int64)
+    n_rows = np.maximum(np.minimum(np.floor(hi), within.row1).astype(np.int64) - i0 + 1, 0)
     cell = np.repeat(np.arange(len(i0)), n_rows)
     row = np.arange(len(cell)) - np.repeat(np.cumsum(n_rows) - n_rows, n_rows) + i0[cell]
     col = j[cell]
