@@ -135,6 +135,27 @@ def test_coastlines_just_inside_and_just_outside_a_fields_reach(tmp_path):
     assert full.fields[2].info["work_cells"] > 0  # the reference did transform it
 
 
+def test_halo_reaches_as_far_as_the_edge_is_from_the_coast(tmp_path):
+    # a ring of coast around the whole grid, 2-4 km beyond its edges: every cell's nearest
+    # coast point lies straight out from the centre, so the array must reach the ring's far
+    # side of every edge (the source halo is the largest distance from the edge to the coast)
+    circle = shapely.Point(4000, 3000).buffer(7000, quad_segs=64)
+    ring = shapely.LineString(circle.exterior.coords)
+    write_coast(tmp_path / "coast.gpkg", [ring], ["ring"])
+    fields = [{"name": "coast", "criterion": "proximity", **ramp(20000.0)}]
+    cfg = load_config(write_config(tmp_path / "c.toml", GRID, {"path": "coast.gpkg",
+                                                              "id": "name"}, {}, fields))
+    windowed, full = both(cfg)
+    assert_same(windowed, full)
+    grid = windowed.grid
+    xs, ys = np.meshgrid(grid.x, grid.y)
+    exact = 7000 - np.hypot(xs - 4000, ys - 3000)
+    # raster distances to source-cell centres, within half a cell diagonal of the exact ones
+    assert np.abs(windowed.fields[0].criterion - exact).max() <= 0.71 * RES
+    # and the array stopped well short of the 20 km reach
+    assert windowed.inputs.all_array.size < 0.2 * full.inputs.all_array.size
+
+
 def test_alternative_width_reads_the_far_set_up_to_twice_w_max(tmp_path):
     # w_max = 20 x 400 = 8000. Both coasts lie north of the grid, 3000 apart: from the bottom
     # row (y = 50) the port coast is 6200 away, the starboard one 9200 > w_max, and the width

@@ -153,6 +153,8 @@ def plan_windows(inputs: Inputs, full_halo: bool = False) -> tuple[dict, Box]:
     if coast is not None and len(coast):
         boxes = padded.clip(grid.boxes_of(shapely.bounds(coast.lines)))
         everything = np.arange(len(coast))
+        if not full_halo:
+            pieces, piece_of = _pieces(coast.lines)
     k_max = _scale_max(grid)
     for fc in config.fields:
         c = criteria.of(fc)
@@ -171,13 +173,69 @@ def plan_windows(inputs: Inputs, full_halo: bool = False) -> tuple[dict, Box]:
         if box.empty:
             windows[fc.name] = FieldWindow(EMPTY, EMPTY)
             continue
-        reach = box.grown(cells)
-        sources = np.unique(np.concatenate(members))
-        array = box | Box.bounding(reach.clip(boxes[sources]))
+        array = box
+        for m in members:
+            halo = _source_halo(grid, box, pieces, piece_of, m, cells)
+            array = array | Box.bounding(box.grown(halo).clip(boxes[m]))
         windows[fc.name] = FieldWindow(box, array)
         if c.reads_all(fc):
-            all_array = all_array | array | Box.bounding(reach.clip(boxes))
+            halo = _source_halo(grid, box, pieces, piece_of, everything, cells)
+            all_array = all_array | array | Box.bounding(box.grown(halo).clip(boxes))
     return windows, all_array
+
+
+def _source_halo(grid: Grid, box: Box, pieces, piece_of, members, most: int) -> int:
+    """How far (cells) beyond ``box`` the sources of the coastlines ``members`` can be nearest
+    to a cell of the box: at most ``most`` (the field's reach), and no farther than the
+    largest distance from the box's edge to those coastlines.
+
+    Why: if a source s outside the box is nearest to a cell x inside it, the segment from x to
+    s leaves the box at an edge point e, and the ball around e through s lies inside the ball
+    around x through s, which holds no source; so s is d(e) from e. The edge is sampled at
+    every cell centre along it (a point between two samples is within half a cell of one, and
+    distance is 1-Lipschitz), exact distances to the coastlines are taken, and a raster distance
+    exceeds the exact one by at most half a cell diagonal.
+    """
+    keep = np.zeros(max(piece_of.max(initial=-1), np.max(members, initial=-1)) + 1, bool)
+    keep[members] = True
+    mine = pieces[keep[piece_of]]
+    if not len(mine):
+        return 0
+    rows = np.arange(box.row0, box.row1)
+    cols = np.arange(box.col0, box.col1)
+    edge_r = np.concatenate([np.full(cols.size, box.row0), np.full(cols.size, box.row1 - 1),
+                             rows, rows])
+    edge_c = np.concatenate([cols, cols, np.full(rows.size, box.col0),
+                             np.full(rows.size, box.col1 - 1)])
+    r = grid.resolution
+    points = shapely.points(grid.xmin + (edge_c + 0.5) * r, grid.ymax - (edge_r + 0.5) * r)
+    _, dist = shapely.STRtree(mine).query_nearest(points, return_distance=True)
+    far = float(dist.max()) + (0.5 + math.sqrt(0.5)) * r
+    return min(most, math.ceil(far / r) + 1)
+
+
+def _pieces(lines, vertices: int = 32) -> tuple[np.ndarray, np.ndarray]:
+    """The coastlines cut into lines of at most ``vertices`` vertices (consecutive pieces share
+    an end), so that nearest-distance queries do not walk a whole continent's coastline, and
+    the position of the coastline each piece is from."""
+    parts, owner = shapely.get_parts(np.asarray(lines, dtype=object), return_index=True)
+    xy, part = shapely.get_coordinates(parts, return_index=True)
+    if not len(xy):
+        return np.empty(0, dtype=object), np.empty(0, np.int64)
+    start = np.flatnonzero(np.r_[True, part[1:] != part[:-1]])
+    length = np.diff(np.r_[start, len(part)])
+    ok = length >= 2
+    start, length, part_of = start[ok], length[ok], part[start[ok]]
+    step = vertices - 1
+    n_pieces = (length - 2) // step + 1
+    first = np.repeat(start, n_pieces) + step * (
+        np.arange(n_pieces.sum()) - np.repeat(np.cumsum(n_pieces) - n_pieces, n_pieces))
+    last = np.minimum(first + vertices, np.repeat(start + length, n_pieces))  # exclusive
+    count = last - first
+    index = np.repeat(np.arange(len(first)), count)
+    at = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + first[index]
+    pieces = shapely.linestrings(xy[at], indices=index)
+    return pieces, owner[np.repeat(part_of, n_pieces)]
 
 
 def _scale_max(grid: Grid) -> float:
