@@ -183,7 +183,8 @@ def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | Non
         with timings.stage(f"field {fc.name!r} ({fc.criterion})"):
             window = work.window(fc)
             if window.box.empty:
-                # no coastline of its sets within its reach of the grid: f_max everywhere
+                log.info("field %r: no coastline of its sets within its reach of the grid; "
+                         "f = f_max everywhere", fc.name)
                 f, info = np.full(inputs.grid.shape, np.float32(fc.f_max), np.float32), {}
             else:
                 f, info = criteria.of(fc).raster(fc, window)
