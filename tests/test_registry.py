@@ -28,8 +28,10 @@ class SquaredDistance(criteria.Criterion):
         return float(np.sqrt(fc.f_max * fc.params["length"]))
 
     def raster(self, fc, work):
-        d = work.crop(work.distance(fc.params["set"]))
-        return d * d / np.float32(fc.params["length"]), {}
+        d = work.distance(fc.params["set"])
+        # a coastline criterion saturates at f_max: only sources within its reach count
+        return work.crop(np.minimum(d * d / np.float32(fc.params["length"]),
+                                    np.float32(fc.f_max))), {}
 
     def lipschitz(self, fc):
         return None  # d^2 has no slope bound: no provable pixel bound
@@ -74,7 +76,9 @@ def test_registered_criterion_builds_and_compares_against_an_analytic_disk(tmp_p
     got = result.fields[0].criterion
     # raster distances are within half a cell diagonal: d^2 / L within (2 d e + e^2) / L
     e = 20.0 * np.sqrt(0.5) * 1.01 + 1.0  # buffer(300) is a 64-gon, up to 1 m inside the circle
-    assert (np.abs(got - d * d / LENGTH) <= (2 * d * e + e * e) / LENGTH).all()
+    expected = np.minimum(d * d / LENGTH, 800.0)
+    assert (got <= 800.0).all() and (got == 800.0).any() and (got < 100.0).any()
+    assert (np.abs(got - expected) <= (2 * d * e + e * e) / LENGTH).all()
 
     compare = rasterfield.compare(cfg, tmp_path / "out", grid_step=4)
     toy_report = compare["fields"][0]
