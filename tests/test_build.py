@@ -128,7 +128,7 @@ def test_demo_runs_end_to_end(tmp_path, capsys):
     sizes = {f["name"]: f for f in report["fields"]}
     assert sizes["euripus"]["size_min"] < sizes["coast"]["size_min"]
     assert sizes["islands"]["colours"] >= 2
-    assert report["coastlines"]["kept"] > 100
+    assert report["coastlines"]["kept"] + report["islands"]["dropped"] > 100
 
 
 def test_bathymetry_fields_from_config_follow_closed_forms(tmp_path):
@@ -159,3 +159,30 @@ def test_bathymetry_fields_from_config_follow_closed_forms(tmp_path):
     assert np.isnan(waves.criterion[:, :10]).all() and (waves.size[:, :10] == 5000.0).all()
     assert waves.info["depth"]["dry"] == 10 * ny
     assert np.isinf(slope.criterion[5:-5, 15:-5]).all()  # a plane has no curvature
+
+
+def test_an_islet_too_small_for_the_mesh_leaves_no_refinement_around_it(tmp_path):
+    """The mesher drops islands under 4 s^2; the build drops them first, so the size field is
+    not refined around an islet the mesh does not have (issue 13: one set of islands)."""
+    from rasterfield.meshing import run_mesh
+
+    islet = shapely.Point(2500, 2500).buffer(30)  # 2,800 m^2 against 4 s^2 = 40,000 m^2 at s = 100
+    shore = shapely.box(-1000, -1000, 6000, 500)  # land south of y = 500
+    write_coast(tmp_path / "c.gpkg", [shore, islet], ["shore", "islet"])
+    ramp_ = {"f_min": 0.0, "f_max": 2000.0, "size_min": 100.0, "size_max": 500.0}
+    cfg = load_config(write_config(
+        tmp_path / "c.toml", {"crs": "EPSG:32634", "bounds": [0.0, 0.0, 5000.0, 5000.0],
+                              "resolution": 50.0},
+        {"path": "c.gpkg", "id": "name"}, {}, [{"name": "coast", "criterion": "proximity",
+                                                **ramp_}]))
+    report = build(cfg, tmp_path / "out")
+    assert report["islands"]["dropped_ids"] == ["islet"] and report["islands"]["settled"]
+    size, grid = read_geotiff(tmp_path / "out" / "size.tif")
+    xs, ys = np.meshgrid(grid.x, grid.y)
+    # the analytic field of the shore alone: the ramp of the distance to y = 500
+    expected = np.clip(100.0 + np.abs(ys - 500.0) * 400.0 / 2000.0, 100.0, 500.0)
+    near_islet = np.hypot(xs - 2500, ys - 2500) < 600
+    np.testing.assert_allclose(size[near_islet], expected[near_islet], atol=0.71 * 50 * 0.2 + 1e-3)
+    mesh = run_mesh(cfg, tmp_path / "out")
+    assert mesh["build_reused"] and mesh["islands_dropped_by_build"] == 1
+    assert mesh["geometry"]["islands_dropped"] == 0 and mesh["geometry"]["islands_kept"] == 0

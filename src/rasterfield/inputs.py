@@ -71,6 +71,7 @@ class Inputs:
     skipped: dict
     windows: dict = field(default_factory=dict)
     all_array: Box = EMPTY
+    full_halo: bool = False
 
 
 def prepare(config: Config, timings: Timings | None = None,
@@ -116,7 +117,7 @@ def prepare(config: Config, timings: Timings | None = None,
                  skipped or "none")
         for fc in config.fields:
             criteria.of(fc).validate(fc, sets, coast.ids)
-    inputs = Inputs(config, grid, work, halo, coast, sets, skipped)
+    inputs = Inputs(config, grid, work, halo, coast, sets, skipped, full_halo=not windows)
     inputs.windows, inputs.all_array = plan_windows(inputs, full_halo=not windows)
     largest = max([w.array.size for w in inputs.windows.values()] + [inputs.all_array.size])
     if windows:
@@ -160,6 +161,9 @@ def plan_windows(inputs: Inputs, full_halo: bool = False) -> tuple[dict, Box]:
         c = criteria.of(fc)
         if c.needs != "coastlines":
             windows[fc.name] = FieldWindow(grid.box, grid.box)
+            continue
+        if coast is None or not len(coast):
+            windows[fc.name] = FieldWindow(EMPTY, EMPTY)  # f = f_max everywhere
             continue
         if full_halo:
             windows[fc.name] = FieldWindow(grid.box, padded)
@@ -317,3 +321,31 @@ def _drop_outside(coast, sets, work, config):
                 coast.subset(pos), work.bounds, work.crs,
                 f"[sets.{name}]: all of its {pos.size} coastline(s)"))
     return coast.subset(reach), kept, skipped
+
+
+def without(inputs: Inputs, drop: np.ndarray, reason: str) -> Inputs:
+    """The inputs without the coastlines at positions ``drop``, counted as skipped for
+    ``reason``, with the sets renumbered and the windows planned again.
+
+    Raises ConfigError for a set that would lose all its coastlines.
+    """
+    config, coast = inputs.config, inputs.coastlines
+    keep = np.setdiff1d(np.arange(len(coast)), drop)
+    new_pos = np.full(len(coast), -1, np.int64)
+    new_pos[keep] = np.arange(keep.size)
+    sets = {}
+    for name, pos in inputs.sets.items():
+        sets[name] = new_pos[pos][new_pos[pos] >= 0]
+        if not sets[name].size:
+            raise ConfigError(f"{config.path}: [sets.{name}]: all of its {pos.size} "
+                              f"coastline(s) would be dropped ({reason}); set [mesh] "
+                              "min_island_area = 0 to keep every island")
+    skipped = dict(inputs.skipped)
+    skipped[reason] = skipped.get(reason, 0) + int(np.asarray(drop).size)
+    out = Inputs(config, inputs.grid, inputs.work, inputs.halo, coast.subset(keep), sets,
+                 skipped, full_halo=inputs.full_halo)
+    for fc in config.fields:
+        criteria.of(fc).validate(fc, sets, out.coastlines.ids)
+    out.windows, out.all_array = plan_windows(out, full_halo=inputs.full_halo)
+    return out
+

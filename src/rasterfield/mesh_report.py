@@ -282,7 +282,8 @@ def format_report(report: dict) -> str:
         f"size conformity (edge length / size at midpoint): median {c['median']:.3f}, "
         f"5th {c['p5']:.3f}, 95th {c['p95']:.3f}",
         f"geometry: {g['surfaces']} surface(s), {g['coast_curves']} coast curve(s), "
-        f"{g['islands_kept']} island(s) kept, {g['islands_dropped']} dropped as too small, "
+        f"{g['islands_kept']} island(s) kept, {g['islands_dropped']} dropped as too small "
+        f"(and {report.get('islands_dropped_by_build', 0)} before the size field was final), "
         f"{g['coast_points_kept']:,} of {g['coast_points_in']:,} coast points kept "
         f"(coarsen {g['coarsen']:g}), {g['coast_points_added']:,} added on segments longer "
         "than the size",

@@ -15,7 +15,8 @@ from rasterfield.coastclean import strait_sides
 from rasterfield.config import Config, as_config
 from rasterfield.geometry import sea_geometry
 from rasterfield.gmsh_driver import ALGORITHMS, ExactSizer, mesh_sea
-from rasterfield.inputs import prepare
+from rasterfield.inputs import prepare, without
+from rasterfield.pipeline import ISLANDS_DROPPED
 from rasterfield.io.geotiff import read_geotiff
 from rasterfield.mesh_report import (MeshError, elements_across, quality,
                                      size_conformity)
@@ -100,8 +101,13 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
           timings) -> dict:
     """Mesh from the build in ``src``, writing the mesh files into ``stage``."""
     size, grid = read_geotiff(src / layout.SIZE_TIF)
+    built = json.loads((src / layout.BUILD_JSON).read_text())
     with timings.stage("geometry"):
         inputs = prepare(config)
+        # the islands the build dropped for their size: the mesh and the field see one set
+        dropped = built.get("islands", {}).get("dropped_ids", [])
+        if dropped:
+            inputs = without(inputs, inputs.coastlines.index(dropped), ISLANDS_DROPPED)
         geometry = sea_geometry(inputs.coastlines, size, grid, config.mesh.bounds,
                                 config.mesh.min_island_area, config.mesh.coarsen,
                                 straits=strait_sides(config, inputs),
@@ -136,6 +142,7 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
             "elements_across": elements_across(config, inputs, read_criterion, geometry, mesh,
                                                edges, size, grid),
             "geometry": geometry.summary(),
+            "islands_dropped_by_build": len(dropped),
             "boundary_refinement": mesh.refinement,
             "gmsh_warnings": mesh.warnings[:20],
             **({"exact": {"surface_callbacks": sizer.calls,

@@ -286,6 +286,48 @@ def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = Tru
     return report
 
 
+ISLAND_PASSES = 4
+"""Size grids computed at most to settle which islands the mesh drops (see
+:func:`settled_size_grid`)."""
+ISLANDS_DROPPED = "island too small for the mesh ([mesh] min_island_area)"
+
+
+def settled_size_grid(config: Config, inputs: Inputs, timings: Timings, sink=None):
+    """The size grid computed without the islands the mesher would drop for their size, so the
+    field is not refined around islands the mesh does not have.
+
+    Which islands are too small depends on the sizes, which depend on the islands kept:
+    the size grid is computed, the islands too small for it
+    (:func:`rasterfield.geometry.too_small_islands`) are dropped, and it is computed again,
+    until none is dropped or after :data:`ISLAND_PASSES` grids. Coastlines named in a set are
+    never dropped (the mesher may still drop them, and says so). Dropping islands only makes
+    sizes larger, so the islands dropped only grow and this settles. Returns the size grid,
+    the inputs it was computed from and a report (``dropped``: ids, ``passes``, ``settled``).
+    """
+    from rasterfield.geometry import too_small_islands
+    from rasterfield.inputs import without
+
+    dropped, passes = [], 0
+    bounds = config.mesh.bounds or inputs.grid.bounds
+    while True:
+        result = size_grid(config, sink=sink, inputs=inputs, timings=timings)
+        passes += 1
+        small = too_small_islands(inputs.coastlines, result.size, inputs.grid, bounds,
+                                  config.mesh.min_island_area)
+        # coastlines named in a set are kept: a field was asked for them
+        small = np.setdiff1d(small, np.concatenate([np.empty(0, np.int64),
+                                                    *inputs.sets.values()]))
+        if not small.size or passes == ISLAND_PASSES:
+            break
+        dropped += [inputs.coastlines.ids[k] for k in small]
+        log.info("%d island(s) too small for the size field are dropped; computing the size "
+                 "grid again without them", small.size)
+        inputs = without(inputs, small, ISLANDS_DROPPED)
+    return result, inputs, {"dropped": len(dropped), "dropped_ids": dropped, "passes": passes,
+                            "settled": not small.size,
+                            "still_too_small": [inputs.coastlines.ids[k] for k in small]}
+
+
 def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
                 plot: bool = True) -> dict:
     """Compute the size field and write every build output into ``folder`` (a staging folder:
@@ -311,7 +353,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     grid = inputs.grid
     # land is masked in the GeoTIFFs (values kept: gmsh interpolates across the coast)
     land = land_mask(inputs.coastlines, grid) if inputs.coastlines is not None else None
-    result = size_grid(config, sink=sink, inputs=inputs, timings=timings)
+    result, inputs, islands = settled_size_grid(config, inputs, timings, sink)
     size = result.size
     with timings.stage("write size.tif"):
         write_geotiff(folder / layout.SIZE_TIF, size, grid, "size", land=land)
@@ -336,6 +378,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         "size": {"min": float(size.min()), "median": float(np.median(_sample(size))),
                  "max": float(size.max())},
         "fields": result.fields,
+        "islands": islands,
         "coastlines": {"kept": len(inputs.coastlines) if inputs.coastlines else 0,
                        "invalid_polygons": inputs.coastlines.invalid if inputs.coastlines else 0,
                        "skipped": inputs.skipped,
