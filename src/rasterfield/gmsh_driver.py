@@ -30,6 +30,7 @@ from rasterfield.geometry import SeaGeometry
 from rasterfield.grid import Grid, bilinear
 from rasterfield.io._atomic import atomic_path
 from rasterfield.mesh_report import Mesh, MeshError, boundary_crossings, check_boundary
+from rasterfield.progress import progress
 from rasterfield.quality import quality_report
 from rasterfield.timing import Timings
 
@@ -164,17 +165,23 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                             ("Mesh.MaxNumThreads1D", 1), ("Mesh.Algorithm", ALGORITHMS[algorithm]),
                             ("Mesh.LcIntegrationPrecision", LC_INTEGRATION_PRECISION)):
             gmsh.option.setNumber(name, value)
-        with timings.stage("1D"):
-            refinement = mesh_curves(gmsh, curve_piece, geometry, field_tag, float(np.max(size)),
-                                     exact)
-        with timings.stage("2D"):
-            _generate(gmsh, 2, exact)
-        # Relocate2D raised the demo's mean gamma 0.962 -> 0.967 in 0.25 s (Laplace2D 0.965 in
-        # 0.68 s); neither moves boundary nodes, so coastal slivers are mended before meshing
-        # (rasterfield.coastclean), not here
-        meshed = _read_mesh(gmsh, curve_piece, geometry)
-        with timings.stage("optimise"):
-            gmsh.model.mesh.optimize("Relocate2D")
+        # gmsh's logger hands its messages over only after each generate() call, so progress
+        # is counted by stage (curves, surfaces, optimisation)
+        with progress(3, "gmsh meshing", unit="stages") as bar:
+            with timings.stage("1D"):
+                refinement = mesh_curves(gmsh, curve_piece, geometry, field_tag,
+                                         float(np.max(size)), exact)
+            bar.update()
+            with timings.stage("2D"):
+                _generate(gmsh, 2, exact)
+            bar.update()
+            # Relocate2D raised the demo's mean gamma 0.962 -> 0.967 in 0.25 s (Laplace2D 0.965
+            # in 0.68 s); neither moves boundary nodes, so coastal slivers are mended before
+            # meshing (rasterfield.coastclean), not here
+            meshed = _read_mesh(gmsh, curve_piece, geometry)
+            with timings.stage("optimise"):
+                gmsh.model.mesh.optimize("Relocate2D")
+            bar.update()
         mesh = _read_mesh(gmsh, curve_piece, geometry)
         if len(mesh.triangles):
             mesh.slivers = {"meshed": quality_report(meshed.xy, meshed.triangles),

@@ -176,8 +176,15 @@ def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | Non
     coastlines, which the coastline fields share, in ``work``), which keeps peak memory per
     cell constant in the number of fields.
     """
+    from rasterfield.progress import progress
+
     timings = timings or Timings()
     work = work or Work(inputs, timings)
+    with progress(len(inputs.config.fields), "size fields", unit="fields") as bar:
+        yield from _fields(inputs, timings, work, bar)
+
+
+def _fields(inputs, timings, work, bar):
     for fc in inputs.config.fields:
         t0 = time.perf_counter()
         with timings.stage(f"field {fc.name!r} ({fc.criterion})"):
@@ -190,6 +197,7 @@ def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | Non
                 f, info = criteria.of(fc).raster(fc, window)
             info = {**info, **window.report()}
             size = ramp(f, fc.f_min, fc.f_max, fc.size_min, fc.size_max)
+        bar.update()
         yield FieldResult(fc, f, size, info, time.perf_counter() - t0)
         del f, size  # before the next field allocates its own
 
