@@ -71,6 +71,17 @@ class Coastlines:
                           dict(self.skipped), self.invalid, self.source)
 
 
+def vector_info(path: Path, layer=None) -> dict:
+    """pyogrio's description of a vector file (fields, dtypes, CRS, ...); CoastlineError naming
+    the file when it is missing or not a vector file."""
+    if not path.exists():
+        raise CoastlineError(f"coastline file not found: {path}")
+    try:
+        return pyogrio.read_info(path, layer=layer)
+    except Exception as exc:
+        raise CoastlineError(f"{path}: cannot be read as a vector file: {exc}") from None
+
+
 def read_coastlines(path, target_crs, id_field: str | None = None, crs=None,
                     layer=None) -> Coastlines:
     """Read every feature of a vector file as a coastline, reprojected to ``target_crs``.
@@ -98,12 +109,7 @@ def read_coastlines(path, target_crs, id_field: str | None = None, crs=None,
         "degenerate line".
     """
     path = Path(path)
-    if not path.exists():
-        raise CoastlineError(f"coastline file not found: {path}")
-    try:
-        info = pyogrio.read_info(path, layer=layer)
-    except Exception as exc:
-        raise CoastlineError(f"{path}: cannot be read as a vector file: {exc}") from None
+    info = vector_info(path, layer)
     fields = list(info["fields"])
     if id_field is not None and id_field not in fields:
         raise CoastlineError(

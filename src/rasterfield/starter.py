@@ -23,7 +23,7 @@ from pyproj import CRS
 from pyproj.aoi import AreaOfInterest
 from pyproj.database import query_utm_crs_info
 
-from rasterfield.coastlines import CoastlineError, read_coastlines
+from rasterfield.coastlines import CoastlineError, read_coastlines, vector_info
 from rasterfield.io._atomic import atomic_path
 
 TARGET_CELLS = 1000  # cells on the long side of the grid when no resolution is given
@@ -214,13 +214,7 @@ def write_starter_config(coast_path, out_path, resolution=None, *, force=False,
 def unique_string_column(path, layer=None) -> str | None:
     """The first text attribute of a vector file whose values are all set, non-empty and
     unique (a usable ``[coastlines] id``), or None."""
-    path = Path(path)
-    if not path.exists():
-        raise CoastlineError(f"coastline file not found: {path}")
-    try:
-        info = pyogrio.read_info(path, layer=layer)
-    except Exception as exc:
-        raise CoastlineError(f"{path}: cannot be read as a vector file: {exc}") from None
+    info = vector_info(Path(path), layer)
     for name, dtype in zip(info["fields"], info["dtypes"]):
         if dtype != "object":
             continue
