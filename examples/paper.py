@@ -5,35 +5,43 @@ Terwisscha van Scheltinga, Myers & Pietrzak, "Mesh generation in archipelagos", 
 Archipelago, each meshed with the background (proximity) field alone (N = 0) and with the
 archipelago fields of its named regions at N = 5, 10 and 20 elements across.
 
-    python examples/paper.py                  # build + mesh all (about 5 min on 2 cores),
-                                              # write RESULTS.md and figures/
-    python examples/paper.py --quick          # GSHHS crude, grids 6x coarser, ramps 1.5x
-                                              # larger: about 40 s, out/paper-quick only
+    python examples/paper.py                  # build + mesh all three domains with the tuned
+                                              # ramps and both readings of Table 1, write
+                                              # RESULTS.md and figures/ (tuned alone: ~5 min)
+    python examples/paper.py --params tuned   # one parameter set (tuned, printed-deg, printed-km)
+    python examples/paper.py --quick          # GSHHS crude, grids 6x coarser, tuned ramps 1.5x
+                                              # larger: out/paper-quick only, seconds
     python examples/paper.py --only aegean --n 0 10
     python examples/paper.py --report-only    # RESULTS.md and figures/ from existing outputs
-    python examples/paper.py --write-configs  # regenerate examples/<domain>.toml (N = 10)
+    python examples/paper.py --write-configs  # regenerate examples/<domain>[-<params>].toml
 
 Full settings (see ``DOMAINS``): Aegean GSHHS i on a 0.5 km grid, Indonesia GSHHS i and the
 Arctic GSHHS l on 1.5 km grids, the default coarsening (0.5). Where the coast's 1D mesh crosses
 itself at narrow inlets the mesher refines there and retries (``boundary_refinement`` in
 ``mesh.json``).
 
-The committed ``examples/<domain>.toml`` are what :func:`config_text` writes for N = 10 at the
-full settings (a test checks that they do not drift); every run writes its own variant into
-``OUT/<domain>/n<N>/config.toml`` and builds and meshes it there (``OUT`` defaults to
-``out/paper``, or ``out/paper-quick`` with ``--quick``). Meshing reuses a build while its config
-is unchanged.
+Parameter sets (``--params``): ``tuned``, our ramps (``DOMAINS``, km), chosen for element
+counts of the paper's order; ``printed-deg`` and ``printed-km``, the paper's Table 1 as printed
+(``TABLE_1``; the paper gives no unit) read as degrees of arc on the sphere (``KM_PER_DEGREE``)
+or as km. Every config is written in metres; on the stereographic grids
+(``crs = "stereographic"``) its lengths are true lengths on the sphere. A run whose size field
+predicts more than ``--max-elements`` triangles (:func:`predicted_elements`) is built but not
+meshed, and RESULTS.md gives the prediction.
 
-The ramps in ``DOMAINS`` are in km (the paper's Table 1 is read as km; its values could not be
-transcribed, so these are ours), written into the configs in metres. On the stereographic grids
-(``crs = "stereographic"``) the configs' lengths are true lengths on the sphere.
+The committed ``examples/<domain>.toml`` (tuned) and ``examples/<domain>-printed-<unit>.toml``
+are what :func:`config_text` writes for N = 10 at the full settings (a test checks that they do
+not drift); every run writes its own variant into ``OUT/<params>/<domain>/n<N>/config.toml`` and
+builds and meshes it there (``OUT`` defaults to ``out/paper``, or ``out/paper-quick`` with
+``--quick``). Meshing reuses a build while its config is unchanged.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
 import logging
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -141,6 +149,59 @@ DOMAINS = {
 }
 
 
+PARAMS = ("tuned", "printed-deg", "printed-km")
+"""The parameter sets: our ramps, and the paper's Table 1 read as degrees of arc or as km."""
+
+TABLE_1 = {
+    "aegean": (Ramp(0.025, 25.0, 0.025, 5.0), Ramp(0.0, 25.0, 0.0, 5.0)),
+    "indonesia": (Ramp(0.025, 25.0, 0.025, 5.0), Ramp(0.0, 25.0, 0.0, 5.0)),
+    "arctic": (Ramp(5.0, 250.0, 5.0, 50.0), Ramp(0.0, 250.0, 0.0, 50.0)),
+}
+"""The paper's Table 1 as printed, no unit: (f0 ramp of the proximity criterion, f1 ramp of the
+strait and group criteria) per domain, as ``Ramp(f_min, f_max, size_min, size_max)``."""
+
+TABLE_2 = {
+    "aegean": {0: (27.68, 58437), 5: (67.85, 62165), 10: (88.52, 79345), 20: (175.89, 154989)},
+    "indonesia": {0: (80.68, 202724), 5: (197.61, 204678), 10: (212.08, 216765)},
+    "arctic": {0: (60.0805, 94218), 5: (107.6585, 94845), 10: (135.3688, 99729),
+               20: (203.8518, 125575)},
+}
+"""The paper's Table 2: domain -> N -> (cpu time s, elements), on "an early 2008 MacBook with a
+2.4-GHz Intel processor" (no Indonesia N = 20 row in the paper)."""
+
+PAPER_HARDWARE = "early 2008 MacBook, 2.4 GHz Intel"
+
+
+def _km_per_degree() -> float:
+    from rasterfield.grid import EARTH_RADIUS
+
+    return math.pi * EARTH_RADIUS / 180.0 / 1000.0
+
+
+KM_PER_DEGREE = _km_per_degree()
+"""One degree of arc on the sphere of the stereographic grids, km (about 111.2)."""
+
+HALO_CAP_KM = 600.0
+"""Largest halo (true km) of a printed-parameter run. Read as degrees, Table 1's cut-offs reach
+thousands of km (w_max = 20 x 25 deg = 55,600 km at N = 20), a halo no grid here can hold. A
+capped halo leaves every distance below the cap exact (a coastline beyond it is farther than the
+cap from every cell); RESULTS.md reports the largest distance to the coast in each domain, which
+the cap must exceed."""
+
+MAX_ELEMENTS = 1_000_000
+"""Default ``--max-elements``: a run whose size field predicts more triangles is not meshed."""
+
+
+def ramps(domain: Domain, params: str) -> tuple[Ramp, Ramp]:
+    """The (proximity, archipelago) ramps of a parameter set, in km."""
+    if params == "tuned":
+        return domain.proximity, domain.archipelago
+    if params not in PARAMS:
+        raise ValueError(f"params must be one of {list(PARAMS)}, got {params!r}")
+    factor = KM_PER_DEGREE if params == "printed-deg" else 1.0
+    return tuple(scaled(r, factor) for r in TABLE_1[domain.key])
+
+
 # --- configs ---------------------------------------------------------------------------------
 
 def stereographic_grid(domain: Domain, resolution: float):
@@ -183,29 +244,53 @@ def scaled(ramp: Ramp, factor: float) -> Ramp:
     return Ramp(*(factor * v for v in (ramp.f_min, ramp.f_max, ramp.size_min, ramp.size_max)))
 
 
+def reach_km(domain: Domain, n: int, params: str, sizes: float = 1.0) -> float:
+    """How far (true km) a coastline can change the size field: the proximity f_max, or the
+    cut-off w_max = n f_max (Eq. 19) of the archipelago fields."""
+    p, a = (scaled(r, sizes) for r in ramps(domain, params))
+    return max(p.f_max, n * a.f_max if n else 0.0)
+
+
 def config_text(domain: Domain, n: int, gshhs: str | None = None,
-                resolution: float | None = None, sizes: float = 1.0) -> str:
-    """The TOML config of a domain with ``n`` elements across (0: the background field only);
-    ``sizes`` multiplies every ramp length."""
+                resolution: float | None = None, sizes: float = 1.0,
+                params: str = "tuned") -> str:
+    """The TOML config of a domain with ``n`` elements across (0: the background field only),
+    with the ramps of ``params`` (see :data:`PARAMS`); ``sizes`` multiplies every tuned ramp
+    length (the printed ramps are always as printed)."""
     resolution = resolution or domain.resolution
     gshhs = gshhs or domain.gshhs
     grid = stereographic_grid(domain, resolution)
-    p, a = scaled(domain.proximity, sizes), scaled(domain.archipelago, sizes)
+    sizes = sizes if params == "tuned" else 1.0
+    p, a = (scaled(r, sizes) for r in ramps(domain, params))
+    if params == "tuned":
+        origin = ["# Ramps: ours, chosen for element counts of the paper's order (Table 2); the",
+                  "# paper's Table 1 as printed is in <domain>-printed-deg.toml and",
+                  "# <domain>-printed-km.toml. See examples/RESULTS.md."]
+    else:
+        unit = (f"degrees of arc (1 deg = {KM_PER_DEGREE:.4f} km on the sphere)"
+                if params == "printed-deg" else "km")
+        origin = ["# Ramps: the paper's Table 1 as printed (it states no unit), read as",
+                  f"# {unit}. See examples/RESULTS.md."]
     lines = [
         f"# {domain.title}: the example of Terwisscha van Scheltinga et al. (2012), Sec. 4,",
         f"# with N = {n} elements across" + (" (background field only)." if not n else
                                             " in its refinement regions."),
-        "# Written by examples/paper.py (do not edit by hand: edit DOMAINS there and run",
-        "# `python examples/paper.py --write-configs`); paper.py derives N = 0, 5, 10, 20.",
-        "# Ramps: the paper's Table 1 is read as km (written here in metres). Its values could",
-        "# not be transcribed (only the paper's first page was available): these are ours,",
-        "# chosen for element counts of the paper's order; see examples/RESULTS.md. On the",
-        "# stereographic grid every length in this file is a true length on the sphere.",
+        "# Written by examples/paper.py (do not edit by hand: edit DOMAINS or TABLE_1 there",
+        "# and run `python examples/paper.py --write-configs`); paper.py derives N = 0, 5, 10,",
+        "# 20. Lengths in metres; on the stereographic grid every length in this file is a",
+        "# true length on the sphere.",
+        *origin,
         "",
         "[grid]",
         'crs = "stereographic"',
         f"lonlat_bounds = {list(domain.lonlat_bounds)}",
         f"resolution = {float(resolution)!r}",
+    ]
+    if params != "tuned" and reach_km(domain, n, params) > HALO_CAP_KM:
+        lines += [f"# the cut-off reaches {reach_km(domain, n, params):,.0f} km: halo capped "
+                  f"(distances below {HALO_CAP_KM:g} km stay exact)",
+                  f"halo = {_km(HALO_CAP_KM)}"]
+    lines += [
         "",
         "[coastlines]",
         f'path = "gshhs:{gshhs}"',
@@ -232,11 +317,14 @@ def config_text(domain: Domain, n: int, gshhs: str | None = None,
         f"f_min = {_km(p.f_min)}", f"f_max = {_km(p.f_max)}",
         f"size_min = {_km(p.size_min)}", f"size_max = {_km(p.size_max)}", ""]
     if n:
+        per_n = a.size_max / a.f_max if a.f_max else 0.0
+        across = (f"size = width / {n}" if math.isclose(per_n, 1.0) else
+                  f"size = {per_n:g} x width / {n}, {n / per_n:g} elements across")
         for r in domain.regions:
-            lines += [f"# {r.title}: size = width / {n} (Eq. 13; {r.criterion} width, "
-                      f"Eq. {'12' if r.criterion == 'strait' else '18'}),",
-                      f"# at most {a.size_max:g} km; cut-off w_max = {n} x {a.f_max:g} km "
-                      "(Eq. 19).",
+            lines += [f"# {r.title}: {across}",
+                      f"# (Eq. 13; {r.criterion} width, Eq. "
+                      f"{'12' if r.criterion == 'strait' else '18'}), at most {a.size_max:g} "
+                      f"km; cut-off w_max = {n} x {a.f_max:g} km (Eq. 19).",
                       "[[fields]]", f'name = "{r.key}"', f'criterion = "{r.criterion}"']
             if r.criterion == "strait":
                 lines += [f'port = "{r.port}"', f'starboard = "{r.starboard}"']
@@ -247,48 +335,113 @@ def config_text(domain: Domain, n: int, gshhs: str | None = None,
     return "\n".join(lines)
 
 
+def config_path(domain: Domain, params: str) -> Path:
+    """The committed config of a domain and parameter set (N = 10, full settings)."""
+    return HERE / (f"{domain.key}.toml" if params == "tuned" else f"{domain.key}-{params}.toml")
+
+
 def write_configs() -> list[Path]:
-    """examples/<domain>.toml for N = 10 at the full settings."""
+    """examples/<domain>[-<params>].toml for N = 10 at the full settings."""
     paths = []
     for d in DOMAINS.values():
-        path = HERE / f"{d.key}.toml"
-        path.write_text(config_text(d, COMMITTED_N))
-        paths.append(path)
+        for params in PARAMS:
+            path = config_path(d, params)
+            _write_atomic(path, config_text(d, COMMITTED_N, params=params))
+            paths.append(path)
     return paths
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write through a temporary name, so no reader sees a partial file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 # --- runs ------------------------------------------------------------------------------------
 
-def run(domain: Domain, n: int, out: Path, quick: bool, mesh: bool = True,
-        reuse: bool = False) -> dict:
-    """Build (and mesh) one domain at one N; returns the build and mesh reports.
+def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
+        mesh: bool = True, reuse: bool = False, max_elements: float = MAX_ELEMENTS) -> dict:
+    """Build (and mesh) one domain at one N with one parameter set; returns its reports.
 
-    With ``reuse`` the reports already in the output folder are read instead (nothing runs)."""
-    from rasterfield.pipeline import build
+    The build comes first; its size field predicts the triangle count
+    (:func:`predicted_elements`), and a prediction above ``max_elements`` is not meshed:
+    ``refused`` then says why. A mesh that fails records its error in ``error``. With ``reuse``
+    the reports already in the output folder are read instead (nothing runs).
+    """
     from rasterfield.config import load_config
+    from rasterfield.pipeline import build
 
-    folder = out / domain.key / f"n{n}"
-    result = {"domain": domain.key, "n": n, "folder": str(folder)}
+    folder = out / params / domain.key / f"n{n}"
+    result = {"domain": domain.key, "n": n, "params": params, "folder": str(folder)}
+    gshhs = "c" if quick else domain.gshhs
+    resolution = domain.resolution * (QUICK_COARSENING if quick else 1.0)
     if not reuse:
         folder.mkdir(parents=True, exist_ok=True)
-        gshhs = "c" if quick else domain.gshhs
-        resolution = domain.resolution * (QUICK_COARSENING if quick else 1.0)
         path = folder / "config.toml"
-        text = config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0)
+        text = config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0, params)
         if not path.is_file() or path.read_text() != text:
-            path.write_text(text)
-        if mesh:
+            _write_atomic(path, text)
+        if not (folder / "build.json").is_file() or not _reusable(folder, path):
+            build(load_config(path), folder, plot=False)
+        predicted = predicted_elements(folder)
+        status = {"predicted": predicted, "halo_capped": reach_km(
+            domain, n, params, QUICK_SIZES if quick else 1.0) > HALO_CAP_KM and params != "tuned",
+                  "max_coast_distance_km": max_sea_value(folder / "criteria" / "coast.tif")
+                  / 1000.0}
+        if predicted > max_elements:
+            status["refused"] = (f"the size field predicts {predicted:,.0f} triangles, more "
+                                 f"than --max-elements {max_elements:,.0f}")
+        elif mesh:
             from rasterfield.meshing import run_mesh
 
             window = projected_box(domain.regions[0].window,
                                    stereographic_grid(domain, resolution).crs)
-            run_mesh(path, folder, background="pos", window=window)
-        else:
-            build(load_config(path), folder, plot=False)
-    if mesh:
-        result["mesh"] = json.loads((folder / "mesh.json").read_text())
+            try:
+                run_mesh(path, folder, background="pos", window=window)
+            except ValueError as e:  # every rasterfield error (config, grid, geometry, mesh)
+                status["error"] = f"{type(e).__name__}: {e}"
+        _write_atomic(folder / "status.json", json.dumps(status, indent=2))
+    status = json.loads((folder / "status.json").read_text())
+    result.update(status)
     result["build"] = json.loads((folder / "build.json").read_text())
+    if mesh and "refused" not in status and "error" not in status:
+        result["mesh"] = json.loads((folder / "mesh.json").read_text())
     return result
+
+
+def _reusable(folder: Path, path: Path) -> bool:
+    from rasterfield.config import load_config
+    from rasterfield.meshing import reusable
+
+    return reusable(folder, load_config(path))[0]
+
+
+def max_sea_value(path: Path) -> float:
+    """Largest value of a build GeoTIFF over its sea cells (outside the land mask)."""
+    import rasterio
+
+    with rasterio.open(path) as src:
+        values = src.read(1)
+        sea = src.read_masks(1) > 0
+    return float(values[sea].max())
+
+
+def predicted_elements(folder: Path) -> float:
+    """Triangles the build's size field asks for: the sum over sea cells of cell area over the
+    area of an equilateral triangle whose side is the cell's size, ``A / (sqrt(3)/4 s^2)``.
+
+    Both are in the grid's projected units (``size.tif`` holds projected sizes), so the
+    stereographic scale factor cancels. RESULTS.md gives observed / predicted for every meshed
+    run: the estimate's calibration.
+    """
+    import rasterio
+
+    with rasterio.open(folder / "size.tif") as src:
+        size = src.read(1).astype(np.float64)
+        sea = src.read_masks(1) > 0
+        cell = abs(src.res[0] * src.res[1])
+    return float(np.sum(cell / (np.sqrt(3) / 4 * size[sea] ** 2)))
 
 
 def total_s(res: dict) -> float:
@@ -471,7 +624,10 @@ def _stage(report: dict, *names) -> float:
     return sum(report.get("timings_s", {}).get(k, 0.0) for k in names)
 
 
-def results_markdown(all_runs: dict, analysis: dict, quick: bool) -> str:
+def tuned_sections(all_runs: dict, analysis: dict, quick: bool) -> list[str]:
+    """The sections of RESULTS.md on the tuned runs: set-up, elements and time, refinement
+    confined to the regions, resolution in each region, figures. ``all_runs``: domain -> N ->
+    run, every run meshed."""
     rows = ["| domain | N | triangles | nodes | size field (s) | mesh 1D + 2D (s) | "
             "total (s) | quality gamma mean / min | islands meshed / dropped |",
             "|---|---|---|---|---|---|---|---|---|"]
@@ -540,20 +696,13 @@ def results_markdown(all_runs: dict, analysis: dict, quick: bool) -> str:
         pngs.append(f"- `figures/{d.key}.png`: {d.title}, whole domain, N = {min(all_runs[d.key])}"
                     f" and {max(all_runs[d.key])}, region boxes in red")
         pngs += [f"- `figures/{d.key}_{r.key}.png`: {r.title}, every N" for r in d.regions]
-    return "\n".join([
-        "# The paper's examples, rerun with the raster size field",
-        "",
-        "Written by `python examples/paper.py" + (" --quick" if quick else "") + "` "
-        "(pos background, gmsh Frontal-Delaunay, 2-core VM). The tables are this run's; the "
-        "last section is prose kept in `examples/paper.py` (`NOTES`), written after the full "
-        "run, and cites its numbers.",
-        "",
+    return [
         *summary(all_runs, analysis),
-        "## Set-up (Table 1)",
+        "## Set-up of the tuned runs",
         "",
         *setup,
         "",
-        "## Elements and time (Table 2)",
+        "## Elements and time, tuned ramps",
         "",
         "Size field: the whole `rasterfield build` (GSHHS read, rasters, distance transforms, "
         "writers). Mesh: gmsh's 1D and 2D meshing. Total: build + sea geometry + mesh + mesh "
@@ -567,18 +716,7 @@ def results_markdown(all_runs: dict, analysis: dict, quick: bool) -> str:
         "",
         "## Resolution in each region",
         "",
-        "Triangles with their centroid in the region box. *Across*: medians over the 8 "
-        "narrowest cross-sections of the field (`mesh.json` `elements_across`): the elements "
-        "the size field asks for there (width / size at the middle; below N where the floor or "
-        "the background caps it), half the mesh edges the section crosses (a layer of "
-        "triangles is crossed about twice), and `layers`, the fewest edges on a coast-to-coast "
-        "path in a corridor around the section, as mesh.py reports it. *side / (w/N)*: for "
-        "the triangles where the region's field is below its cut-off and above twice the size "
-        "floor, sqrt(3) x circumradius (the side of an equilateral triangle) over the field's "
-        "criterion w / N: 1 means the mesh follows the width exactly; the size is "
-        "min(background, w / N), so values below 1 are where the background is finer. *At the "
-        "floor*: triangles of the field with w / N below twice the size floor (a tenth of a "
-        "cell), left out of that ratio: there the raster cannot tell the width.",
+        RESOLUTION_LEGEND,
         "",
         *regions,
         "",
@@ -586,8 +724,22 @@ def results_markdown(all_runs: dict, analysis: dict, quick: bool) -> str:
         "",
         *pngs,
         "",
-        NOTES,
-    ]) + "\n"
+    ]
+
+
+RESOLUTION_LEGEND = (
+    "Triangles with their centroid in the region box. *Across*: medians over the 8 "
+    "narrowest cross-sections of the field (`mesh.json` `elements_across`): the elements "
+    "the size field asks for there (width / size at the middle; below N where the floor or "
+    "the background caps it), half the mesh edges the section crosses (a layer of "
+    "triangles is crossed about twice), and `layers`, the fewest edges on a coast-to-coast "
+    "path in a corridor around the section, as mesh.py reports it. *side / (w/N)*: for "
+    "the triangles where the region's field is below its cut-off and above twice the size "
+    "floor, sqrt(3) x circumradius (the side of an equilateral triangle) over the field's "
+    "criterion w / N: 1 means the mesh follows the width exactly; the size is "
+    "min(background, w / N), so values below 1 are where the background is finer. *At the "
+    "floor*: triangles of the field with w / N below twice the size floor (a tenth of a "
+    "cell), left out of that ratio: there the raster cannot tell the width.")
 
 
 def summary(all_runs: dict, analysis: dict) -> list[str]:
@@ -621,72 +773,223 @@ def summary(all_runs: dict, analysis: dict) -> list[str]:
     return out + [""]
 
 
-NOTES = """## What matches the paper, and what does not
+def results_markdown(all_runs: dict, analysis: dict, quick: bool, command: str) -> str:
+    """RESULTS.md of a run: every number and every sentence comes from ``all_runs`` (params ->
+    domain -> N -> run) and ``analysis`` (the tuned runs), so a run never carries prose about
+    another."""
+    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    lines = [
+        "# The paper's examples, rerun with the raster size field",
+        "",
+        f"Written by `{command}` on {when} (pos background, gmsh Frontal-Delaunay, 2-core VM). "
+        "Every number and every sentence below is generated from this run's outputs.",
+        "",
+    ]
+    if quick:
+        lines += ["This is a `--quick` run: GSHHS crude, grids "
+                  f"{QUICK_COARSENING:g}x coarser and tuned ramps {QUICK_SIZES:g}x larger "
+                  "than the full settings, so its element counts are not comparable with the "
+                  "paper's.", ""]
+    tuned = {key: runs for key, runs in all_runs.get("tuned", {}).items()
+             if all("mesh" in r for r in runs.values())}
+    lines += table2_section(all_runs)
+    lines += table1_section(all_runs)
+    lines += readings_section(all_runs, quick)
+    if tuned:
+        lines += tuned_sections(tuned, analysis, quick)
+        lines += caveats(tuned)
+    return "\n".join(lines) + "\n"
 
-The paper's own numbers could not be compared: the stored copy of the paper available to this
-project shows only its first page, so neither Table 1 (the ramps per domain) nor Table 2 (its
-element counts and times) could be transcribed. The ramps above are ours, read as km as the
-paper's Table 1 is, and picked so that the element counts are of the paper's order (about 60,000
-to 200,000 triangles). What is compared is what the paper claims of its figures.
 
-**Matches.**
-- *Element growth with N.* Every domain gains triangles at every step of N (Aegean x3.2,
-  Indonesia x3.3, Arctic x1.25 from N = 0 to 20), faster than linearly: the element density in
-  the fields grows as N^2 and their reach (where w / N undercuts the background, and the cut-off
-  w_max = N f_max) grows with N. Between N = 0 and 5 the gain is small where the straits are
-  wide (Nares Strait, about 20-40 km, Jones Sound, 40-80 km: w / 5 is no finer than the 4-6 km
-  background near their coasts, hence a median side / (w/N) of 0.35-0.39 there at N = 5).
-- *Refinement confined to the regions.* 89% or more of the triangles added lie inside the
-  region boxes at N = 10 and 20 (in the Arctic at N = 5 only 256 are added and the share is
-  noise); the
-  whole-domain figures show the rest of each domain unchanged. What leaks out
-  is the cut-off doing what Sec. 3.5 says: a strait or group field acts wherever the nearest
-  coastline is one of its sets, and the sets are whole islands (mainland Greece, Euboea, Sumatra,
-  Java, Sumbawa, Flores, Ellesmere, Greenland, Devon), so the width criterion reaches along their
-  other coasts out to w_max = N f_max. Indonesia's groups hold all of Java, Sumatra, Sumbawa
-  and Flores (94% inside at N = 20).
-- *Resolution following the width.* Inside the fields the triangle side over w / N has a median
-  of 0.88-0.96 at N = 10 and 0.97-0.99 at N = 20 (p95 at most 1.12), and the narrowest sections
-  get N elements across where the floor does not cap them (21.4 and about 20 asked at N = 20 in
-  the Nares and Jones sections, 20.5 layers counted across Nares; half the edges crossed is
-  10-20% more, as expected for triangles that do not line up with the section).
+def _cell(res: dict | None) -> str:
+    """One run in the Table 2 comparison."""
+    if res is None:
+        return "-"
+    if "refused" in res:
+        return f"not meshed: predicts {res['predicted']:,.0f}"
+    if "error" in res:
+        return f"failed ({res['error'].split(':')[0]}); predicted {res['predicted']:,.0f}"
+    if "mesh" not in res:
+        return f"predicts {res['predicted']:,.0f}"
+    return f"{res['mesh']['triangles']:,} ({total_s(res):.0f} s)"
 
-**Does not match, or only partly.**
-- *The size floor.* Where w / N falls below the floor (a tenth of a cell: 50 m in the Aegean,
-  150 m elsewhere) the size is the floor, not w / N: at islets that nearly touch in GSHHS, and in
-  the Euripus, 216 m wide in GSHHS i (11 m at N = 20). The Icarian Sea group at N = 20 gets
-  84,000 triangles, 41% of the Aegean mesh, a third of them at the floor; the Euboea and Icarian
-  sections ask for 12-13, not 20, elements across. The exact field of the paper follows the
-  true gaps down to zero; ours stops at the floor (a finer grid lowers it).
-- *Coastline resolution.* GSHHS i for the Aegean and Indonesia, l for the Arctic. These finer
-  coasts have inlets narrower than the size at the coast (Ellesmere's fjord mouths about 100 m
-  wide under 3-5 km; 9-19 places per Indonesian mesh under 7 km), where the 1D meshes of the
-  two shores cross; mesh.py resolves them by spacing the coast points by the gap and capping
-  the size with a gmsh Ball field at each remaining crossing (Indonesia: 10-14 places, 2
-  retries per mesh; the Arctic: none needed). The finer coast also narrows the straits: islets
-  in the Sunda Strait and around Komodo make the narrowest sections 5-7 elements wide where the
-  floor (150 m) caps w / N, not N.
-- *Islands dropped.* The mesher drops islands smaller than 4 x (smallest size on their coast)^2
-  (194-205 of the Aegean's, 2471-2511 of Indonesia's, 336 of the Arctic's: "islands meshed /
-  dropped"), but the size
-  field was computed with them: a width next to a dropped islet is the width to the islet, and
-  the mesh is refined around islets it does not contain (the dark spots without a hole in the
-  Sunda Strait figure).
-- *Slivers.* Every mesh has a few near-degenerate triangles (minimum gamma 0.000-0.043, while
-  the mean is 0.94-0.975), with two or three nodes on the coast at sharp corners of the GSHHS
-  coastline.
-- *Cliffs at the cut-off.* These configs use no gradation (the paper has none), so the size
-  jumps from w / N to the background where the cut-off switches the field off; the figures show
-  these steps. `[size] gradation` would smooth them.
-- *Times.* The paper timed gmsh evaluating the field at every query point; here the size field
-  is precomputed (2-7 s per domain, growing with N through the halo) and gmsh only interpolates
-  it (3-20 s for 1D + 2D; Indonesia's many coast points make its geometry and 1D the slowest). The two kinds of time are not comparable.
-- *The plane, not the sphere.* The meshes are made in the stereographic plane with the sizes
-  multiplied by the scale factor, so triangles have the intended size on the sphere, where the
-  paper meshed on the sphere; circumradii above are converted back to true km.
-- *Elements across at N = 5.* Nares Strait (20-40 km) and Jones Sound (40-80 km) gain almost
-  nothing at N = 5: w / 5 is no finer than the 4-6 km background near their coasts.
-"""
+
+def table2_section(all_runs: dict) -> list[str]:
+    params = list(all_runs)
+    keys = [k for k in DOMAINS if any(k in all_runs[p] for p in params)]
+    out = ["## Table 2: the paper's elements beside ours", "",
+           "| domain | N | paper: elements (t_cpu s) | "
+           + " | ".join(f"{p}: triangles (wall s)" for p in params) + " |",
+           "|---|---|---|" + "---|" * len(params)]
+    for key in keys:
+        ns = sorted(set(TABLE_2[key]) | {n for p in params for n in all_runs[p].get(key, {})})
+        for n in ns:
+            paper = TABLE_2[key].get(n)
+            out.append(f"| {DOMAINS[key].title} | {n} | "
+                       + (f"{paper[1]:,} ({paper[0]:g} s)" if paper else "- (no row)") + " | "
+                       + " | ".join(_cell(all_runs[p].get(key, {}).get(n)) for p in params)
+                       + " |")
+    out += ["",
+            f"The paper's t_cpu is the cpu time of its whole mesh generation on an "
+            f"{PAPER_HARDWARE} processor, with the size field evaluated inside Gmsh by "
+            "nearest-neighbour search (ANN) at every query point during 1D and 2D meshing. Ours "
+            "is another kind of time: the wall time of a precomputed size field "
+            "(`rasterfield build`: rasters and distance transforms) plus gmsh meshing against "
+            "it as a background view, sea geometry and mesh report, on a 2-core VM shared "
+            "with other work. The two are not comparable; only the element counts are. "
+            "*Predicts*: the triangles the build's size field asks for, the sum over sea "
+            "cells of cell area / (sqrt(3)/4 size^2) (an equilateral triangle of side size "
+            "per sqrt(3)/4 size^2); a run predicting more than `--max-elements` is built but "
+            "not meshed.", ""]
+    return out
+
+
+def _ramp_text(r: Ramp, unit: str = "") -> str:
+    return f"f {r.f_min:g}-{r.f_max:g}{unit}, size {r.size_min:g}-{r.size_max:g}{unit}"
+
+
+def _per_unit(r: Ramp) -> float:
+    """Slope of a ramp inside it: size per unit of f."""
+    return (r.size_max - r.size_min) / (r.f_max - r.f_min)
+
+
+def table1_section(all_runs: dict) -> list[str]:
+    keys = [k for k in DOMAINS if any(k in runs for runs in all_runs.values())]
+    out = ["## Table 1 as printed, and its two readings", "",
+           "The paper gives no unit. *Degrees*: degrees of arc, 1 deg = "
+           f"{KM_PER_DEGREE:.4f} km on the sphere of the stereographic grids (pi R / 180, "
+           "R = 6371 km); *km*: as printed. The configs hold these in metres.", "",
+           "| domain | criterion | as printed | read as degrees (km) | read as km |",
+           "|---|---|---|---|---|"]
+    for key in keys:
+        d = DOMAINS[key]
+        for i, what in enumerate(("f0 (proximity, Eq. 8)", "f1 (strait / group, Eq. 13)")):
+            out.append(f"| {d.title} | {what} | {_ramp_text(TABLE_1[key][i])} | "
+                       f"{_ramp_text(ramps(d, 'printed-deg')[i])} | "
+                       f"{_ramp_text(ramps(d, 'printed-km')[i])} |")
+    out.append("")
+    for key in keys:
+        p, a = TABLE_1[key]
+        s1, s0 = _per_unit(a), _per_unit(p)
+        out.append(
+            f"- {DOMAINS[key].title}: the f1 ramp as printed (f_min {a.f_min:g}, f_max "
+            f"{a.f_max:g}, size {a.size_min:g} to {a.size_max:g}) gives inside the ramp "
+            f"delta1 = {a.size_min:g} + {a.size_max - a.size_min:g} (f1 - {a.f_min:g}) / "
+            f"{a.f_max - a.f_min:g} = {s1:g} f1 = {s1:g} w / N: a width w holds w / delta1 = "
+            f"N / {s1:g} = {1 / s1:g} N elements across, not N (in either unit: the ratio has "
+            f"none). The background likewise: delta0 = {p.size_min:g} + "
+            f"{p.size_max - p.size_min:g} (d - {p.f_min:g}) / {p.f_max - p.f_min:g}, about "
+            f"{s0:.3g} d.")
+    return out + [""]
+
+
+def _ratio(res: dict, paper: int) -> tuple[float, str] | None:
+    """Ours over the paper's elements: observed triangles, else the prediction."""
+    if "mesh" in res:
+        return res["mesh"]["triangles"] / paper, "meshed"
+    return res["predicted"] / paper, "predicted"
+
+
+def calibration(all_runs: dict) -> np.ndarray:
+    """Observed triangles over predicted, for every meshed run."""
+    return np.array([r["mesh"]["triangles"] / r["predicted"] for runs in all_runs.values()
+                     for per_n in runs.values() for r in per_n.values()
+                     if "mesh" in r and r["predicted"] > 0])
+
+
+def readings_section(all_runs: dict, quick: bool) -> list[str]:
+    out = ["## Which reading reproduces Table 2", ""]
+    calib = calibration(all_runs)
+    if calib.size:
+        out += [f"The prediction against the meshes: observed / predicted triangles has a "
+                f"median of {np.median(calib):.2f} (range {calib.min():.2f}-{calib.max():.2f}) "
+                f"over the {calib.size} meshed runs, so a prediction is good to that factor.",
+                ""]
+    for key in (k for k in DOMAINS if any(k in runs for runs in all_runs.values())):
+        d = DOMAINS[key]
+        parts, score = [], {}
+        for params, runs in all_runs.items():
+            per_n = runs.get(key, {})
+            ratios = {n: _ratio(r, TABLE_2[key][n][1]) for n, r in per_n.items()
+                      if n in TABLE_2[key]}
+            if not ratios:
+                continue
+            score[params] = float(np.median([abs(math.log(v)) for v, _ in ratios.values()]))
+            parts.append(f"{params}: " + ", ".join(
+                f"x{v:.2f}{'' if how == 'meshed' else ' (predicted)'} at N = {n}"
+                for n, (v, how) in sorted(ratios.items())))
+        if not parts:
+            continue
+        line = f"- **{d.title}**, ours / paper's elements: " + "; ".join(parts) + "."
+        printed = {p: v for p, v in score.items() if p != "tuned"}
+        if printed:
+            best = min(printed, key=printed.get)
+            factor = math.exp(printed[best])
+            line += (f" Closer of the printed readings: {best} (typical factor "
+                     f"{factor:.2f} from the paper's counts)" + (
+                         ", the same order as Table 2." if factor < 3 else
+                         ", not the same order as Table 2."))
+            line += " " + _why(d, all_runs, calib)
+        out.append(line)
+    return out + [""]
+
+
+def _why(d: Domain, all_runs: dict, calib: np.ndarray) -> str:
+    """Why each printed reading lands where it does, and what would reproduce Table 2."""
+    said = []
+    for params in ("printed-deg", "printed-km"):
+        base = all_runs.get(params, {}).get(d.key, {}).get(0)
+        if base is None:
+            continue
+        p, a = ramps(d, params)
+        paper = TABLE_2[d.key][0][1]
+        expected = base["predicted"] * (float(np.median(calib)) if calib.size else 1.0)
+        k = math.sqrt(expected / paper)
+        text = (f"{params} puts {p.size_min:.3g} km at the coast (the size floor is "
+                f"{base['build']['floor'] / 1000:.3g} km) growing to {p.size_max:.3g} km at "
+                f"{p.f_max:.3g} km: at N = 0 it predicts {base['predicted']:,.0f} triangles "
+                f"against the paper's {paper:,}")
+        if abs(math.log(k)) > math.log(1.5):
+            text += (f"; since the count goes as 1 / size^2, sizes {k:.2f}x "
+                     f"{'larger' if k > 1 else 'smaller'} ({k * p.size_min:.3g} km at the "
+                     "coast) would give the paper's N = 0 count")
+        tops = [n for n in all_runs[params][d.key] if n and n in TABLE_2[d.key]]
+        if tops:
+            top = max(tops)
+            r = all_runs[params][d.key][top]
+            grow = r["predicted"] / max(base["predicted"], 1.0)
+            paper_grow = TABLE_2[d.key][top][1] / paper
+            text += (f"; from N = 0 to {top} its prediction grows x{grow:.2f} against the "
+                     f"paper's x{paper_grow:.2f}, the f1 ramp asking for "
+                     f"{1 / _per_unit(a):g} N = {top / _per_unit(a):g} elements across")
+        if base.get("halo_capped") or any(r.get("halo_capped")
+                                          for r in all_runs[params][d.key].values()):
+            dist = max(r["max_coast_distance_km"] for r in all_runs[params][d.key].values())
+            text += (f" (halo capped at {HALO_CAP_KM:g} km; the farthest sea cell is "
+                     f"{dist:.0f} km from a coast, so "
+                     + ("the cap changed no distance to the coast)" if dist < HALO_CAP_KM
+                        else "distances beyond the cap are lower bounds)"))
+        said.append(text)
+    return ("; ".join(said) + ".") if said else ""
+
+
+def caveats(tuned: dict) -> list[str]:
+    """What this run's tuned meshes show that the paper's would not: slivers, dropped islands,
+    the size floor."""
+    out = ["## Caveats measured in this run", ""]
+    for key, runs in tuned.items():
+        ms = [r["mesh"] for r in runs.values()]
+        gmin = [m["quality_gamma"]["min"] for m in ms]
+        dropped = [m["geometry"]["islands_dropped"] for m in ms]
+        floors = {r["build"]["floor"] for r in runs.values()}
+        out.append(f"- {DOMAINS[key].title}: minimum gamma {min(gmin):.3f}-{max(gmin):.3f} "
+                   f"(mean {min(m['quality_gamma']['mean'] for m in ms):.3f}-"
+                   f"{max(m['quality_gamma']['mean'] for m in ms):.3f}); "
+                   f"{min(dropped)}-{max(dropped)} islands dropped by the mesher for their size "
+                   "while the size field was computed with them; size floor "
+                   + ", ".join(f"{f:g} m" for f in sorted(floors))
+                   + " (a tenth of a cell), where w / N stops following the width.")
+    return out + [""]
 
 
 # --- main ------------------------------------------------------------------------------------
@@ -698,11 +1001,17 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, help="output folder (default out/paper[-quick])")
     parser.add_argument("--only", nargs="+", choices=sorted(DOMAINS), help="some domains only")
     parser.add_argument("--n", nargs="+", type=int, default=list(NS), help="values of N")
+    parser.add_argument("--params", nargs="+", choices=PARAMS, default=list(PARAMS),
+                        help="parameter sets: our tuned ramps, Table 1 as printed read as "
+                             "degrees of arc or as km (default: all three)")
+    parser.add_argument("--max-elements", type=float, default=MAX_ELEMENTS,
+                        help="do not mesh a run whose size field predicts more triangles "
+                             f"(default {MAX_ELEMENTS:,})")
     parser.add_argument("--build-only", action="store_true", help="no meshes, no figures")
     parser.add_argument("--report-only", action="store_true",
                         help="rewrite RESULTS.md and the figures from the outputs in OUT")
     parser.add_argument("--write-configs", action="store_true",
-                        help="rewrite examples/<domain>.toml and stop")
+                        help="rewrite examples/<domain>[-<params>].toml and stop")
     parser.add_argument("--results", type=Path, default=HERE / "RESULTS.md",
                         help="where to write the results (default examples/RESULTS.md)")
     args = parser.parse_args(argv)
@@ -713,29 +1022,38 @@ def main(argv=None) -> int:
         return 0
     out = args.out or HERE.parent / "out" / ("paper-quick" if args.quick else "paper")
     all_runs = {}
-    for key in args.only or list(DOMAINS):
-        runs = {}
-        for n in args.n:
-            res = run(DOMAINS[key], n, out, args.quick, mesh=not args.build_only,
-                      reuse=args.report_only)
-            m = res.get("mesh")
-            print(f"{key:10s} N={n:<3d} build {res['build']['total_s']:6.1f} s"
-                  + (f"  triangles {m['triangles']:>8,}  1D+2D {_stage(m, '1D', '2D'):6.1f} s"
-                     if m else "") + f"  total {total_s(res):6.1f} s", flush=True)
-            runs[n] = res
-        all_runs[key] = runs
+    for params in args.params:
+        all_runs[params] = {}
+        for key in args.only or list(DOMAINS):
+            runs = {}
+            for n in args.n:
+                res = run(DOMAINS[key], n, out, args.quick, params, mesh=not args.build_only,
+                          reuse=args.report_only, max_elements=args.max_elements)
+                m = res.get("mesh")
+                print(f"{params:11s} {key:10s} N={n:<3d} build {res['build']['total_s']:6.1f} s"
+                      f"  predicted {res['predicted']:>12,.0f}"
+                      + (f"  triangles {m['triangles']:>8,}  1D+2D "
+                         f"{_stage(m, '1D', '2D'):6.1f} s" if m else "")
+                      + (f"  refused: {res['refused']}" if "refused" in res else "")
+                      + (f"  failed: {res['error']}" if "error" in res else "")
+                      + f"  total {total_s(res):6.1f} s", flush=True)
+                runs[n] = res
+            all_runs[params][key] = runs
     if args.build_only:
         return 0
-    analysis = {key: analyse(DOMAINS[key], runs, args.quick) for key, runs in all_runs.items()}
+    tuned = {key: runs for key, runs in all_runs.get("tuned", {}).items()
+             if all("mesh" in r for r in runs.values())}
+    analysis = {key: analyse(DOMAINS[key], runs, args.quick) for key, runs in tuned.items()}
     folder = HERE / "figures" if not args.quick else out / "figures"
-    for key, runs in all_runs.items():
+    for key, runs in tuned.items():
         figures(DOMAINS[key], runs, folder, args.quick)
-    (out / "analysis.json").write_text(json.dumps(
+    _write_atomic(out / "analysis.json", json.dumps(
         {k: {str(n): v for n, v in a.items()} for k, a in analysis.items()}, indent=2,
         default=float))
     results = args.results if not args.quick or args.results != HERE / "RESULTS.md" \
         else out / "RESULTS.md"
-    results.write_text(results_markdown(all_runs, analysis, args.quick))
+    command = " ".join(["python examples/paper.py", *(argv if argv is not None else sys.argv[1:])])
+    _write_atomic(results, results_markdown(all_runs, analysis, args.quick, command))
     print(f"wrote {results} and figures in {folder}")
     return 0
 
