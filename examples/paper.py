@@ -5,10 +5,10 @@ Terwisscha van Scheltinga, Myers & Pietrzak, "Mesh generation in archipelagos", 
 Archipelago, each meshed with the background (proximity) field alone (N = 0) and with the
 archipelago fields of its named regions at N = 5, 10 and 20 elements across.
 
-    python examples/paper.py                  # build + mesh all three domains with the tuned
-                                              # ramps and both readings of Table 1, write
-                                              # RESULTS.md and figures/ (tuned alone: ~5 min)
-    python examples/paper.py --params tuned   # one parameter set (tuned, printed-deg, printed-km)
+    python examples/paper.py                  # build + mesh all three domains with every
+                                              # parameter set, write RESULTS.md and figures/
+                                              # (tuned alone: ~5 min on 2 cores)
+    python examples/paper.py --params tuned   # some parameter sets only (see below)
     python examples/paper.py --quick          # GSHHS crude, grids 6x coarser, tuned ramps 1.5x
                                               # larger: out/paper-quick only, seconds
     python examples/paper.py --only aegean --n 0 10
@@ -23,10 +23,11 @@ itself at narrow inlets the mesher refines there and retries (``boundary_refinem
 Parameter sets (``--params``): ``tuned``, our ramps (``DOMAINS``, km), chosen for element
 counts of the paper's order; ``printed-deg`` and ``printed-km``, the paper's Table 1 as printed
 (``TABLE_1``; the paper gives no unit) read as degrees of arc on the sphere (``KM_PER_DEGREE``)
-or as km. Every config is written in metres; on the stereographic grids
-(``crs = "stereographic"``) its lengths are true lengths on the sphere. A run whose size field
-predicts more than ``--max-elements`` triangles (:func:`predicted_elements`) is built but not
-meshed, and RESULTS.md gives the prediction.
+or as km; ``printed-deg-n`` and ``printed-km-n``, the same with the f1 ramp giving N elements
+across instead of the printed 5 N (``VARIANTS``). Every config is written in metres; on the
+stereographic grids (``crs = "stereographic"``) its lengths are true lengths on the sphere. A
+run whose size field predicts more than ``--max-elements`` triangles
+(:func:`predicted_elements`) is built but not meshed, and RESULTS.md gives the prediction.
 
 The committed ``examples/<domain>.toml`` (tuned) and ``examples/<domain>-printed-<unit>.toml``
 are what :func:`config_text` writes for N = 10 at the full settings (a test checks that they do
@@ -94,6 +95,13 @@ class Domain:
     regions: tuple[Region, ...]
     coarsen: float = 0.5
     """``[mesh] coarsen``: coast points closer than this times the size collapse (Sec. 2.1)."""
+    halo_cap: float = 1000.0
+    """Largest halo (true km) of a printed-parameter run. Read as degrees, Table 1's cut-offs
+    reach thousands of km (w_max = 20 x 25 deg = 55,600 km at N = 20), a halo no grid here can
+    hold. With a halo of H a computed distance is never below the true one (fewer coastlines are
+    seen) and is exact where the nearest coastline lies within H: if the largest computed
+    distance to the coast over the sea cells is below H, every one is exact. RESULTS.md reports
+    that largest distance beside the cap."""
 
 
 QUICK_COARSENING = 6.0
@@ -106,7 +114,7 @@ DOMAINS = {
     "aegean": Domain(
         key="aegean", title="Aegean Sea",
         lonlat_bounds=(22.0, 34.8, 29.5, 41.0),
-        resolution=500.0, gshhs="i",
+        resolution=500.0, gshhs="i", halo_cap=300.0,
         proximity=Ramp(0.0, 50.0, 1.5, 15.0),
         archipelago=Ramp(0.0, 15.0, 0.0, 15.0),
         islands={"mainland": (22.8, 39.3), "euboea": (23.9, 38.5)},
@@ -120,7 +128,7 @@ DOMAINS = {
     "indonesia": Domain(
         key="indonesia", title="Indonesian Archipelago",
         lonlat_bounds=(94.0, -11.5, 141.0, 7.0),
-        resolution=1500.0, gshhs="i",
+        resolution=1500.0, gshhs="i", halo_cap=1500.0,
         proximity=Ramp(0.0, 200.0, 7.0, 60.0),
         archipelago=Ramp(0.0, 60.0, 0.0, 60.0),
         islands={},
@@ -133,7 +141,7 @@ DOMAINS = {
     "arctic": Domain(
         key="arctic", title="Canadian Arctic Archipelago",
         lonlat_bounds=(-130.0, 66.0, -55.0, 84.0),
-        resolution=1500.0, gshhs="l",
+        resolution=1500.0, gshhs="l", halo_cap=1200.0,
         proximity=Ramp(0.0, 100.0, 4.0, 40.0),
         archipelago=Ramp(0.0, 40.0, 0.0, 40.0),
         islands={"ellesmere": (-80.0, 80.0), "greenland": (-45.0, 75.0),
@@ -151,6 +159,11 @@ DOMAINS = {
 
 PARAMS = ("tuned", "printed-deg", "printed-km")
 """The parameter sets: our ramps, and the paper's Table 1 read as degrees of arc or as km."""
+
+VARIANTS = ("printed-deg-n", "printed-km-n")
+"""Table 1 read as degrees or km with the f1 ramp's size_max set to its f_max, so that
+delta1 = w / N (N elements across, as Eq. 13 intends, instead of the 5 N the printed ramp gives):
+what would reproduce Table 2 if the printed ramp is not what was run."""
 
 TABLE_1 = {
     "aegean": (Ramp(0.025, 25.0, 0.025, 5.0), Ramp(0.0, 25.0, 0.0, 5.0)),
@@ -181,13 +194,6 @@ def _km_per_degree() -> float:
 KM_PER_DEGREE = _km_per_degree()
 """One degree of arc on the sphere of the stereographic grids, km (about 111.2)."""
 
-HALO_CAP_KM = 600.0
-"""Largest halo (true km) of a printed-parameter run. Read as degrees, Table 1's cut-offs reach
-thousands of km (w_max = 20 x 25 deg = 55,600 km at N = 20), a halo no grid here can hold. A
-capped halo leaves every distance below the cap exact (a coastline beyond it is farther than the
-cap from every cell); RESULTS.md reports the largest distance to the coast in each domain, which
-the cap must exceed."""
-
 MAX_ELEMENTS = 1_000_000
 """Default ``--max-elements``: a run whose size field predicts more triangles is not meshed."""
 
@@ -196,10 +202,13 @@ def ramps(domain: Domain, params: str) -> tuple[Ramp, Ramp]:
     """The (proximity, archipelago) ramps of a parameter set, in km."""
     if params == "tuned":
         return domain.proximity, domain.archipelago
-    if params not in PARAMS:
-        raise ValueError(f"params must be one of {list(PARAMS)}, got {params!r}")
-    factor = KM_PER_DEGREE if params == "printed-deg" else 1.0
-    return tuple(scaled(r, factor) for r in TABLE_1[domain.key])
+    if params not in PARAMS + VARIANTS:
+        raise ValueError(f"params must be one of {list(PARAMS + VARIANTS)}, got {params!r}")
+    factor = KM_PER_DEGREE if params.startswith("printed-deg") else 1.0
+    p, a = (scaled(r, factor) for r in TABLE_1[domain.key])
+    if params in VARIANTS:
+        a = Ramp(a.f_min, a.f_max, a.size_min, a.f_max)
+    return p, a
 
 
 # --- configs ---------------------------------------------------------------------------------
@@ -268,9 +277,12 @@ def config_text(domain: Domain, n: int, gshhs: str | None = None,
                   "# <domain>-printed-km.toml. See examples/RESULTS.md."]
     else:
         unit = (f"degrees of arc (1 deg = {KM_PER_DEGREE:.4f} km on the sphere)"
-                if params == "printed-deg" else "km")
+                if params.startswith("printed-deg") else "km")
         origin = ["# Ramps: the paper's Table 1 as printed (it states no unit), read as",
                   f"# {unit}. See examples/RESULTS.md."]
+        if params in VARIANTS:
+            origin += ["# Variant: the f1 ramp's size_max set to its f_max (N elements across,",
+                       "# not the printed 5 N)."]
     lines = [
         f"# {domain.title}: the example of Terwisscha van Scheltinga et al. (2012), Sec. 4,",
         f"# with N = {n} elements across" + (" (background field only)." if not n else
@@ -286,10 +298,10 @@ def config_text(domain: Domain, n: int, gshhs: str | None = None,
         f"lonlat_bounds = {list(domain.lonlat_bounds)}",
         f"resolution = {float(resolution)!r}",
     ]
-    if params != "tuned" and reach_km(domain, n, params) > HALO_CAP_KM:
+    if params != "tuned" and reach_km(domain, n, params) > domain.halo_cap:
         lines += [f"# the cut-off reaches {reach_km(domain, n, params):,.0f} km: halo capped "
-                  f"(distances below {HALO_CAP_KM:g} km stay exact)",
-                  f"halo = {_km(HALO_CAP_KM)}"]
+                  f"(distances below {domain.halo_cap:g} km stay exact)",
+                  f"halo = {_km(domain.halo_cap)}"]
     lines += [
         "",
         "[coastlines]",
@@ -385,8 +397,8 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
         if not (folder / "build.json").is_file() or not _reusable(folder, path):
             build(load_config(path), folder, plot=False)
         predicted = predicted_elements(folder)
-        status = {"predicted": predicted, "halo_capped": reach_km(
-            domain, n, params, QUICK_SIZES if quick else 1.0) > HALO_CAP_KM and params != "tuned",
+        capped = params != "tuned" and reach_km(domain, n, params) > domain.halo_cap
+        status = {"predicted": predicted, "halo_capped": capped,
                   "max_coast_distance_km": max_sea_value(folder / "criteria" / "coast.tif")
                   / 1000.0}
         if predicted > max_elements:
@@ -883,94 +895,116 @@ def table1_section(all_runs: dict) -> list[str]:
     return out + [""]
 
 
-def _ratio(res: dict, paper: int) -> tuple[float, str] | None:
-    """Ours over the paper's elements: observed triangles, else the prediction."""
-    if "mesh" in res:
-        return res["mesh"]["triangles"] / paper, "meshed"
-    return res["predicted"] / paper, "predicted"
-
-
-def calibration(all_runs: dict) -> np.ndarray:
-    """Observed triangles over predicted, for every meshed run."""
+def calibration(all_runs: dict, smallest: int = 10_000) -> np.ndarray:
+    """Observed triangles over predicted, for every meshed run of at least ``smallest``
+    triangles (on smaller meshes the coast's 1D mesh, not the size field, sets the count)."""
     return np.array([r["mesh"]["triangles"] / r["predicted"] for runs in all_runs.values()
                      for per_n in runs.values() for r in per_n.values()
-                     if "mesh" in r and r["predicted"] > 0])
+                     if "mesh" in r and r["mesh"]["triangles"] >= smallest])
+
+
+def _ratios(per_n: dict, key: str, calib: float) -> dict:
+    """N -> (ours / paper's elements, how): observed triangles where meshed, else the prediction
+    times the median calibration."""
+    out = {}
+    for n, r in sorted(per_n.items()):
+        if n in TABLE_2[key]:
+            paper = TABLE_2[key][n][1]
+            out[n] = ((r["mesh"]["triangles"] / paper, "meshed") if "mesh" in r else
+                      (r["predicted"] * calib / paper, "predicted"))
+    return out
+
+
+def _ratio_text(ratios: dict) -> str:
+    return ", ".join(f"x{v:.2f}{'' if how == 'meshed' else ' (predicted)'} at N = {n}"
+                     for n, (v, how) in ratios.items())
 
 
 def readings_section(all_runs: dict, quick: bool) -> list[str]:
     out = ["## Which reading reproduces Table 2", ""]
     calib = calibration(all_runs)
+    c = float(np.median(calib)) if calib.size else 1.0
     if calib.size:
         out += [f"The prediction against the meshes: observed / predicted triangles has a "
-                f"median of {np.median(calib):.2f} (range {calib.min():.2f}-{calib.max():.2f}) "
-                f"over the {calib.size} meshed runs, so a prediction is good to that factor.",
-                ""]
+                f"median of {c:.2f} (range {calib.min():.2f}-{calib.max():.2f}) over the "
+                f"{calib.size} meshed runs of 10,000 triangles or more; a prediction below is "
+                f"the size field's count times {c:.2f}.", ""]
+    closest, closest_variant = [], []
     for key in (k for k in DOMAINS if any(k in runs for runs in all_runs.values())):
         d = DOMAINS[key]
-        parts, score = [], {}
+        paper = TABLE_2[key]
+        out.append(f"- **{d.title}** (paper: " + ", ".join(
+            f"{e:,}" for _, e in paper.values()) + " elements for N = "
+            + ", ".join(str(n) for n in paper) + "); ours / paper's elements:")
+        score = {}
         for params, runs in all_runs.items():
-            per_n = runs.get(key, {})
-            ratios = {n: _ratio(r, TABLE_2[key][n][1]) for n, r in per_n.items()
-                      if n in TABLE_2[key]}
+            ratios = _ratios(runs.get(key, {}), key, c)
             if not ratios:
                 continue
             score[params] = float(np.median([abs(math.log(v)) for v, _ in ratios.values()]))
-            parts.append(f"{params}: " + ", ".join(
-                f"x{v:.2f}{'' if how == 'meshed' else ' (predicted)'} at N = {n}"
-                for n, (v, how) in sorted(ratios.items())))
-        if not parts:
-            continue
-        line = f"- **{d.title}**, ours / paper's elements: " + "; ".join(parts) + "."
-        printed = {p: v for p, v in score.items() if p != "tuned"}
+            text = f"  - {params}: {_ratio_text(ratios)}"
+            if params in ("printed-deg", "printed-km"):
+                text += "; " + _why(d, params, all_runs[params][key], c)
+            out.append(text + ".")
+        printed = {p: v for p, v in score.items() if p in ("printed-deg", "printed-km")}
         if printed:
             best = min(printed, key=printed.get)
             factor = math.exp(printed[best])
-            line += (f" Closer of the printed readings: {best} (typical factor "
-                     f"{factor:.2f} from the paper's counts)" + (
-                         ", the same order as Table 2." if factor < 3 else
-                         ", not the same order as Table 2."))
-            line += " " + _why(d, all_runs, calib)
-        out.append(line)
+            closest.append(f"{d.title}: {best} (typical factor {factor:.2f}, "
+                           + ("the same order as Table 2" if factor < 3 else
+                              "not the same order as Table 2") + ")")
+            out.append(f"  - Closer of the two printed readings: {best}, ours within a "
+                       f"typical factor of {factor:.2f} of the paper's counts.")
+        variants = {p: v for p, v in score.items() if p in VARIANTS}
+        if variants:
+            best = min(variants, key=variants.get)
+            closest_variant.append(f"{d.title}: {best} (typical factor "
+                                   f"{math.exp(variants[best]):.2f})")
+            out.append(f"  - With N elements across instead of 5 N (the variants "
+                       f"{', '.join(variants)}: Table 1 with f1 size_max = f1 f_max), {best} "
+                       "comes within a typical "
+                       f"factor of {math.exp(variants[best]):.2f} of the paper's counts.")
+    if closest:
+        out += ["", "Closer printed reading per domain: " + "; ".join(closest) + "."]
+    if closest_variant:
+        out += ["", "Closer reading per domain with N elements across: "
+                + "; ".join(closest_variant) + "."]
     return out + [""]
 
 
-def _why(d: Domain, all_runs: dict, calib: np.ndarray) -> str:
-    """Why each printed reading lands where it does, and what would reproduce Table 2."""
-    said = []
-    for params in ("printed-deg", "printed-km"):
-        base = all_runs.get(params, {}).get(d.key, {}).get(0)
-        if base is None:
-            continue
-        p, a = ramps(d, params)
+def _why(d: Domain, params: str, per_n: dict, calib: float) -> str:
+    """Why a printed reading lands where it does, and what sizes would reproduce Table 2."""
+    p, a = ramps(d, params)
+    parts = []
+    base = per_n.get(0)
+    if base is not None:
         paper = TABLE_2[d.key][0][1]
-        expected = base["predicted"] * (float(np.median(calib)) if calib.size else 1.0)
-        k = math.sqrt(expected / paper)
-        text = (f"{params} puts {p.size_min:.3g} km at the coast (the size floor is "
-                f"{base['build']['floor'] / 1000:.3g} km) growing to {p.size_max:.3g} km at "
-                f"{p.f_max:.3g} km: at N = 0 it predicts {base['predicted']:,.0f} triangles "
-                f"against the paper's {paper:,}")
+        floor = base["build"]["floor"] / 1000.0
+        text = (f"{p.size_min:.3g} km at the coast"
+                + (f" (below the size floor of {floor:.3g} km, which sets the size there)"
+                   if p.size_min < floor else "")
+                + f", {p.size_max:.3g} km at {p.f_max:.4g} km from it: at N = 0 the size field "
+                f"predicts {base['predicted']:,.0f} triangles against the paper's {paper:,}")
+        k = math.sqrt(base["predicted"] * calib / paper)
         if abs(math.log(k)) > math.log(1.5):
-            text += (f"; since the count goes as 1 / size^2, sizes {k:.2f}x "
-                     f"{'larger' if k > 1 else 'smaller'} ({k * p.size_min:.3g} km at the "
-                     "coast) would give the paper's N = 0 count")
-        tops = [n for n in all_runs[params][d.key] if n and n in TABLE_2[d.key]]
+            text += ("; as the count goes as 1 / size^2, sizes "
+                     + (f"{k:.2f}x larger" if k > 1 else f"{1 / k:.2f}x smaller")
+                     + f" ({k * p.size_min:.3g} km at the coast) would give the paper's count")
+        parts.append(text)
+        tops = [n for n in per_n if n and n in TABLE_2[d.key]]
         if tops:
             top = max(tops)
-            r = all_runs[params][d.key][top]
-            grow = r["predicted"] / max(base["predicted"], 1.0)
-            paper_grow = TABLE_2[d.key][top][1] / paper
-            text += (f"; from N = 0 to {top} its prediction grows x{grow:.2f} against the "
-                     f"paper's x{paper_grow:.2f}, the f1 ramp asking for "
-                     f"{1 / _per_unit(a):g} N = {top / _per_unit(a):g} elements across")
-        if base.get("halo_capped") or any(r.get("halo_capped")
-                                          for r in all_runs[params][d.key].values()):
-            dist = max(r["max_coast_distance_km"] for r in all_runs[params][d.key].values())
-            text += (f" (halo capped at {HALO_CAP_KM:g} km; the farthest sea cell is "
-                     f"{dist:.0f} km from a coast, so "
-                     + ("the cap changed no distance to the coast)" if dist < HALO_CAP_KM
-                        else "distances beyond the cap are lower bounds)"))
-        said.append(text)
-    return ("; ".join(said) + ".") if said else ""
+            grow = per_n[top]["predicted"] / max(base["predicted"], 1.0)
+            parts.append(f"from N = 0 to {top} the prediction grows x{grow:.2f} against the "
+                         f"paper's x{TABLE_2[d.key][top][1] / paper:.2f}: the f1 ramp asks for "
+                         f"{1 / _per_unit(a):g} N = {top / _per_unit(a):g} elements across")
+    if any(r.get("halo_capped") for r in per_n.values()):
+        dist = max(r["max_coast_distance_km"] for r in per_n.values())
+        parts.append(f"halo capped at {d.halo_cap:g} km; the farthest sea cell is {dist:.0f} km "
+                     "from a coast, so " + ("the cap changed no distance to the coast"
+                                            if dist < d.halo_cap else
+                                            "distances beyond the cap are lower bounds"))
+    return "; ".join(parts)
 
 
 def caveats(tuned: dict) -> list[str]:
@@ -1001,9 +1035,11 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, help="output folder (default out/paper[-quick])")
     parser.add_argument("--only", nargs="+", choices=sorted(DOMAINS), help="some domains only")
     parser.add_argument("--n", nargs="+", type=int, default=list(NS), help="values of N")
-    parser.add_argument("--params", nargs="+", choices=PARAMS, default=list(PARAMS),
+    parser.add_argument("--params", nargs="+", choices=PARAMS + VARIANTS,
+                        default=list(PARAMS + VARIANTS),
                         help="parameter sets: our tuned ramps, Table 1 as printed read as "
-                             "degrees of arc or as km (default: all three)")
+                             "degrees of arc or as km, and those readings with N elements "
+                             "across (default: all)")
     parser.add_argument("--max-elements", type=float, default=MAX_ELEMENTS,
                         help="do not mesh a run whose size field predicts more triangles "
                              f"(default {MAX_ELEMENTS:,})")
