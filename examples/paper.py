@@ -838,7 +838,7 @@ def table2_section(all_runs: dict) -> list[str]:
         for n in ns:
             paper = TABLE_2[key].get(n)
             out.append(f"| {DOMAINS[key].title} | {n} | "
-                       + (f"{paper[1]:,} ({paper[0]:g} s)" if paper else "- (no row)") + " | "
+                       + (f"{paper[1]:,} ({paper[0]} s)" if paper else "- (no row)") + " | "
                        + " | ".join(_cell(all_runs[p].get(key, {}).get(n)) for p in params)
                        + " |")
     out += ["",

@@ -7,7 +7,10 @@ The full runs (GSHHS i, l and c, 0.5-1.5 km grids, minutes) are not part of the 
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import json
+import math
+import re
 import sys
 from pathlib import Path
 
@@ -35,19 +38,21 @@ MESHED = "aegean"
 
 @pytest.fixture(scope="module")
 def quick(paper, tmp_path_factory):
-    """Every domain at N = 0, 5, 10, 20 built with --quick, and the Aegean meshed."""
+    """Every domain at N = 0, 5, 10, 20 built with --quick and the tuned ramps, and the Aegean
+    meshed; returns the folder of the tuned runs (RESULTS.md is in its parent)."""
     out = tmp_path_factory.mktemp("paper-quick")
-    assert paper.main(["--quick", "--out", str(out), "--build-only"]) == 0
-    assert paper.main(["--quick", "--out", str(out), "--only", MESHED]) == 0
-    return out
+    assert paper.main(["--quick", "--out", str(out), "--build-only", "--params", "tuned"]) == 0
+    assert paper.main(["--quick", "--out", str(out), "--only", MESHED, "--params", "tuned"]) == 0
+    return out / "tuned"
 
 
 def test_committed_configs_are_what_paper_py_writes_and_load(paper):
     from rasterfield.config import load_config
 
-    for key, domain in paper.DOMAINS.items():
-        path = EXAMPLES / f"{key}.toml"
-        assert path.read_text() == paper.config_text(domain, paper.COMMITTED_N), (
+    for (key, domain), params in itertools.product(paper.DOMAINS.items(), paper.PARAMS):
+        path = paper.config_path(domain, params)
+        assert path.read_text() == paper.config_text(domain, paper.COMMITTED_N,
+                                                     params=params), (
             f"{path} is stale: run python examples/paper.py --write-configs")
         config = load_config(path)
         assert config.grid.crs == "stereographic"
@@ -129,6 +134,86 @@ def test_element_counts_grow_with_n_and_the_outputs_exist(paper, quick):
                  for n in paper.NS]
     assert all(a < b for a, b in zip(triangles, triangles[1:])), triangles
     for name in [MESHED] + [f"{MESHED}_{r.key}" for r in domain.regions]:
-        assert 0 < (quick / "figures" / f"{name}.png").stat().st_size < 300_000
-    text = (quick / "RESULTS.md").read_text()
-    assert "## Elements and time (Table 2)" in text and domain.title in text
+        assert 0 < (quick.parent / "figures" / f"{name}.png").stat().st_size < 300_000
+    text = (quick.parent / "RESULTS.md").read_text()
+    assert "## Table 2: the paper's elements beside ours" in text and domain.title in text
+
+
+TABLE_1_AS_PRINTED = {
+    # domain: (f0 small, f0 large, delta0 min, delta0 max, f1 small, f1 large, delta1 min,
+    # delta1 max), transcribed from the paper's Table 1 (shared/PAPER.md), no unit
+    "aegean": (0.025, 25.0, 0.025, 5.0, 0.0, 25.0, 0.0, 5.0),
+    "indonesia": (0.025, 25.0, 0.025, 5.0, 0.0, 25.0, 0.0, 5.0),
+    "arctic": (5.0, 250.0, 5.0, 50.0, 0.0, 250.0, 0.0, 50.0),
+}
+METRES = {"printed-deg": math.pi * 6371000.0 / 180.0, "printed-km": 1000.0}
+"""Metres per printed unit: a degree of arc on the 6371 km sphere, or a km."""
+
+
+@pytest.mark.parametrize("params", sorted(METRES))
+def test_printed_configs_carry_table_1_converted(paper, params, tmp_path):
+    """The committed printed-parameter configs hold Table 1's values times the unit's length in
+    metres (to float rounding, 1e-12) on every field: f0 on the background, f1 on every strait
+    and group field; the N-across variant differs only in delta1 max = f1 large."""
+    from rasterfield.config import load_config
+
+    for key, domain in paper.DOMAINS.items():
+        printed = [v * METRES[params] for v in TABLE_1_AS_PRINTED[key]]
+        variant = tmp_path / f"{key}-{params}-n.toml"
+        variant.write_text(paper.config_text(domain, paper.COMMITTED_N, params=params + "-n"))
+        for path in (EXAMPLES / f"{key}-{params}.toml", variant):
+            config = load_config(path)
+            assert {f.name for f in config.fields} == {"coast"} | {r.key for r in domain.regions}
+            for f in config.fields:
+                got = [f.f_min, f.f_max, f.size_min, f.size_max]
+                want = printed[:4] if f.criterion == "proximity" else printed[4:]
+                if f.criterion != "proximity" and path == variant:
+                    want = [*want[:3], want[1]]
+                assert all(math.isclose(g, w, rel_tol=1e-12, abs_tol=1e-9)
+                           for g, w in zip(got, want)), (path.name, f.name, got, want)
+
+
+def test_predicted_elements_is_sea_area_over_equilateral_triangle_area(paper, tmp_path):
+    """A uniform 20 m size over 50 x 80 sea cells of 10 m (the other half land): the sea's
+    400,000 m^2 over sqrt(3)/4 x 20^2 m^2 per triangle."""
+    from rasterfield.grid import Grid
+    from rasterfield.io.geotiff import write_geotiff
+
+    grid = Grid.from_bounds((0.0, 0.0, 1000.0, 800.0), 10.0, "EPSG:32634")
+    land = np.zeros(grid.shape, bool)
+    land[:, :50] = True
+    write_geotiff(tmp_path / "size.tif", np.full(grid.shape, 20.0, np.float32), grid, "size",
+                  land=land)
+    assert paper.predicted_elements(tmp_path) == pytest.approx(
+        50 * 80 * 100.0 / (math.sqrt(3) / 4 * 20.0 ** 2), rel=1e-9)
+
+
+def test_a_run_predicting_too_many_elements_is_refused_before_meshing(paper, tmp_path):
+    """Table 1 read as km puts 25 m at the Aegean's coast: the build's prediction exceeds a
+    limit set below it, nothing is meshed, and the refusal names the prediction."""
+    res = paper.run(paper.DOMAINS["aegean"], 0, tmp_path, quick=True, params="printed-km",
+                    max_elements=10_000)
+    assert res["predicted"] > 10_000 and "mesh" not in res
+    assert f"{res['predicted']:,.0f}" in res["refused"]
+    folder = tmp_path / "printed-km" / "aegean" / "n0"
+    assert (folder / "size.tif").is_file() and not (folder / "mesh.msh").exists()
+    assert paper._cell(res) == f"not meshed: predicts {res['predicted']:,.0f}"
+
+
+def test_quick_results_carry_only_this_runs_numbers(paper, quick):
+    """A --quick RESULTS.md says it is a quick run, has no sentence about the full run, its
+    element counts are this run's (mesh.json) beside Table 2's, and it shows the printed f1
+    ramp's arithmetic (delta1 = 0.2 w / N: 5 N elements across)."""
+    text = (quick.parent / "RESULTS.md").read_text()
+    assert "`--quick` run" in text
+    assert "full run" not in text.lower() and not hasattr(paper, "NOTES")
+    title = paper.DOMAINS[MESHED].title
+    rows = [line for line in text.splitlines()
+            if line.startswith(f"| {title} |") and "(t_cpu" not in line and " s) |" in line]
+    assert len(rows) == len(paper.NS), rows
+    for line in rows:
+        n = int(line.split("|")[2])
+        triangles = json.loads((quick / MESHED / f"n{n}" / "mesh.json").read_text())["triangles"]
+        paper_count = paper.TABLE_2[MESHED][n][1]
+        assert re.search(rf"\| {paper_count:,} \([0-9.]+ s\) \| {triangles:,} \(", line), line
+    assert "= 0.2 f1 = 0.2 w / N" in text and "5 N elements across, not N" in text
