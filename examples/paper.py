@@ -373,13 +373,15 @@ def _write_atomic(path: Path, text: str) -> None:
 # --- runs ------------------------------------------------------------------------------------
 
 def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
-        mesh: bool = True, reuse: bool = False, max_elements: float = MAX_ELEMENTS) -> dict:
+        mesh: bool = True, reuse: bool = False, max_elements: float = MAX_ELEMENTS,
+        resume: bool = False) -> dict:
     """Build (and mesh) one domain at one N with one parameter set; returns its reports.
 
     The build comes first; its size field predicts the triangle count
     (:func:`predicted_elements`), and a prediction above ``max_elements`` is not meshed:
     ``refused`` then says why. A mesh that fails records its error in ``error``. With ``reuse``
-    the reports already in the output folder are read instead (nothing runs).
+    the reports already in the output folder are read instead (nothing runs); with ``resume``
+    too, but only where the folder holds a finished run of this very config and build.
     """
     from rasterfield.config import load_config
     from rasterfield.pipeline import build
@@ -388,10 +390,12 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
     result = {"domain": domain.key, "n": n, "params": params, "folder": str(folder)}
     gshhs = "c" if quick else domain.gshhs
     resolution = domain.resolution * (QUICK_COARSENING if quick else 1.0)
+    text = config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0, params)
+    if resume and not reuse:
+        reuse = _finished(folder, text, mesh)
     if not reuse:
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / "config.toml"
-        text = config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0, params)
         if not path.is_file() or path.read_text() != text:
             _write_atomic(path, text)
         if not (folder / "build.json").is_file() or not _reusable(folder, path):
@@ -405,13 +409,17 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
             status["refused"] = (f"the size field predicts {predicted:,.0f} triangles, more "
                                  f"than --max-elements {max_elements:,.0f}")
         elif mesh:
+            from shapely.errors import ShapelyError
+
             from rasterfield.meshing import run_mesh
 
             window = projected_box(domain.regions[0].window,
                                    stereographic_grid(domain, resolution).crs)
             try:
                 run_mesh(path, folder, background="pos", window=window)
-            except ValueError as e:  # every rasterfield error (config, grid, geometry, mesh)
+            # every rasterfield error (config, grid, geometry, mesh) is a ValueError; GEOS and
+            # numpy report running out of memory (under ulimit -v) as the other two
+            except (ValueError, ShapelyError, MemoryError) as e:
                 status["error"] = f"{type(e).__name__}: {e}"
         _write_atomic(folder / "status.json", json.dumps(status, indent=2))
     status = json.loads((folder / "status.json").read_text())
@@ -420,6 +428,19 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
     if mesh and "refused" not in status and "error" not in status:
         result["mesh"] = json.loads((folder / "mesh.json").read_text())
     return result
+
+
+def _finished(folder: Path, text: str, mesh: bool) -> bool:
+    """Whether ``folder`` holds a finished run of the config ``text``: its build (matching the
+    build's manifest), its status and, unless refused or failed, its mesh report (a new build
+    removes the old mesh files, so a mesh report here is of this build)."""
+    path, status = folder / "config.toml", folder / "status.json"
+    if not (path.is_file() and path.read_text() == text and status.is_file()
+            and _reusable(folder, path)):
+        return False
+    done = json.loads(status.read_text())
+    return ("refused" in done or "error" in done or not mesh
+            or (folder / "mesh.json").is_file())
 
 
 def _reusable(folder: Path, path: Path) -> bool:
@@ -841,6 +862,11 @@ def table2_section(all_runs: dict) -> list[str]:
                        + (f"{paper[1]:,} ({paper[0]} s)" if paper else "- (no row)") + " | "
                        + " | ".join(_cell(all_runs[p].get(key, {}).get(n)) for p in params)
                        + " |")
+    failed = [f"- {p}, {DOMAINS[key].title}, N = {n}: {r['error']}"
+              for p in params for key, per_n in all_runs[p].items()
+              for n, r in per_n.items() if "error" in r]
+    if failed:
+        out += ["", "Runs whose mesh failed (the message of each):", "", *failed]
     out += ["",
             f"The paper's t_cpu is the cpu time of its whole mesh generation on an "
             f"{PAPER_HARDWARE} processor, with the size field evaluated inside Gmsh by "
@@ -1044,6 +1070,9 @@ def main(argv=None) -> int:
                         help="do not mesh a run whose size field predicts more triangles "
                              f"(default {MAX_ELEMENTS:,})")
     parser.add_argument("--build-only", action="store_true", help="no meshes, no figures")
+    parser.add_argument("--resume", action="store_true",
+                        help="skip the runs whose folder in OUT already holds a finished run of "
+                             "the same config")
     parser.add_argument("--report-only", action="store_true",
                         help="rewrite RESULTS.md and the figures from the outputs in OUT")
     parser.add_argument("--write-configs", action="store_true",
@@ -1064,7 +1093,8 @@ def main(argv=None) -> int:
             runs = {}
             for n in args.n:
                 res = run(DOMAINS[key], n, out, args.quick, params, mesh=not args.build_only,
-                          reuse=args.report_only, max_elements=args.max_elements)
+                          reuse=args.report_only, max_elements=args.max_elements,
+                          resume=args.resume)
                 m = res.get("mesh")
                 print(f"{params:11s} {key:10s} N={n:<3d} build {res['build']['total_s']:6.1f} s"
                       f"  predicted {res['predicted']:>12,.0f}"
