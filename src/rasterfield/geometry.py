@@ -540,12 +540,12 @@ def _arc_lengths(xys) -> list[np.ndarray]:
     return [np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))]) for xy in xys]
 
 
-def _spacing(points, owner, arc, segments, curves: _Curves, tree, size, grid) -> np.ndarray:
-    """min(size, half the distance to the nearest other stretch of coast within twice that
-    size), floored at a tenth of a cell, at each point (CRS units). ``arc`` is each point's arc
-    length along its piece ``owner``."""
-    s = bilinear(size, grid, points[:, 0], points[:, 1])
-    hit, seg = tree.query(shapely.points(points), predicate="dwithin", distance=2 * s)
+_SPACING_PAIRS = 1 << 22  # (point, segment) pairs per block of the spacing search: ~200 MB
+
+
+def _nearest_other(gap, hit, seg, points, owner, arc, segments, curves, s) -> None:
+    """``gap[i] = min(gap[i], distance to the nearest other stretch of coast)`` over the
+    (point, segment) pairs ``hit, seg``."""
     d = shapely.distance(shapely.points(points[hit]), segments[seg])
     same = owner[hit] == curves.owner[seg]
     lo, hi = curves.arc[seg].T
@@ -557,8 +557,24 @@ def _spacing(points, owner, arc, segments, curves: _Curves, tree, size, grid) ->
     # it: wider fjords are many (the Arctic), and a spline a size apart bulges far less
     # (the arc lengths of a point and of the segment it lies on differ by rounding)
     other = ~same | ((along > FOLD_RATIO * d + 1e-6 * s[hit]) & (d < s[hit]))
-    gap = np.full(len(points), np.inf)
     np.minimum.at(gap, hit[other], d[other])
+
+
+def _spacing(points, owner, arc, segments, curves: _Curves, tree, size, grid) -> np.ndarray:
+    """min(size, half the distance to the nearest other stretch of coast within twice that
+    size), floored at a tenth of a cell, at each point (CRS units). ``arc`` is each point's arc
+    length along its piece ``owner``."""
+    s = bilinear(size, grid, points[:, 0], points[:, 1])
+    gap = np.full(len(points), np.inf)
+    # by blocks of points: where sizes are hundreds of km, every segment is within reach of
+    # every point, and all the pairs at once ran out of memory (the paper's Arctic read in deg)
+    step = max(1, _SPACING_PAIRS // max(1, len(segments)))
+    for lo in range(0, len(points), step):
+        block = slice(lo, lo + step)
+        hit, seg = tree.query(shapely.points(points[block]), predicate="dwithin",
+                              distance=2 * s[block])
+        hit += lo
+        _nearest_other(gap, hit, seg, points, owner, arc, segments, curves, s)
     return np.maximum(np.minimum(s, gap / 2), grid.resolution / 10)
 
 
