@@ -24,7 +24,10 @@ class ConfigError(ValueError):
 class GridConfig:
     """``[grid]``: ``bounds`` in the grid CRS, or ``lonlat_bounds`` (degrees) whose projected
     envelope the grid covers. ``crs = "stereographic"`` centres a stereographic projection of
-    the sphere on ``centre`` (default: the middle of ``lonlat_bounds``)."""
+    the sphere on ``centre`` (default: the middle of ``lonlat_bounds``). ``finest`` (CRS units):
+    the smallest cell size of the nested refinement windows (:mod:`rasterfield.nesting`); None
+    is the default, ``resolution / DEFAULT_FINEST_DIVISOR``; ``finest = resolution`` turns
+    nesting off."""
 
     crs: str
     bounds: tuple[float, float, float, float] | None
@@ -32,6 +35,11 @@ class GridConfig:
     halo: float | None = None
     lonlat_bounds: tuple[float, float, float, float] | None = None
     centre: tuple[float, float] | None = None
+    finest: float | None = None
+
+
+DEFAULT_FINEST_DIVISOR = 32
+"""``[grid] finest`` defaults to the resolution over this (5 nested levels: 200 m -> 6.25 m)."""
 
 
 @dataclass(frozen=True)
@@ -212,8 +220,8 @@ def parse_config(raw: dict, path: Path) -> Config:
 
 
 def _grid(g: dict, where: str) -> GridConfig:
-    _known(g, {"crs", "bounds", "lonlat_bounds", "centre", "resolution", "halo"}, where,
-           "[grid]")
+    _known(g, {"crs", "bounds", "lonlat_bounds", "centre", "resolution", "halo", "finest"},
+           where, "[grid]")
     if ("bounds" in g) == ("lonlat_bounds" in g):
         raise ConfigError(f"{where}: [grid]: give exactly one of 'bounds' (grid CRS) or "
                           "'lonlat_bounds' (degrees)")
@@ -230,7 +238,12 @@ def _grid(g: dict, where: str) -> GridConfig:
         halo=_num(g, "halo", where, "[grid]", minimum=0.0),
         lonlat_bounds=_box(g, "lonlat_bounds", where, "[grid]"),
         centre=tuple(float(c) for c in centre) if centre is not None else None,
+        finest=_num(g, "finest", where, "[grid]", positive=True),
     )
+    if grid.finest is not None and grid.finest > grid.resolution:
+        raise ConfigError(f"{where}: [grid]: finest ({grid.finest:g}) must not exceed resolution "
+                          f"({grid.resolution:g}): it is the smallest cell size of the nested "
+                          "refinement windows; finest = resolution turns nesting off")
     if grid.lonlat_bounds is not None and not (
             -90 <= grid.lonlat_bounds[1] and grid.lonlat_bounds[3] <= 90):
         raise ConfigError(f"{where}: [grid]: lonlat_bounds latitudes must lie in [-90, 90], "

@@ -251,6 +251,7 @@ def _background(gmsh, background: str, files: Path, exact) -> int | None:
         f.setAsBackgroundMesh(tag)
         return tag
     elif background == "structured":
+        _refuse_nested(files)
         tag = f.add("Structured")
         f.setString(tag, "FileName", str(files / layout.SIZE_STRUCTURED))
         f.setNumber(tag, "TextFormat", 0)
@@ -260,6 +261,22 @@ def _background(gmsh, background: str, files: Path, exact) -> int | None:
         return tag
     gmsh.model.mesh.setSizeCallback(exact.callback)
     return None
+
+def _refuse_nested(files: Path) -> None:
+    """``size.structured`` holds the base level only: refuse it for a build that nested
+    (``nesting.levels`` in its build.json), rather than mesh the straits at the base sizes."""
+    import json
+
+    try:
+        levels = json.loads((files / layout.BUILD_JSON).read_text())["nesting"]["levels"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    if levels:
+        raise MeshError(f"{files / layout.BUILD_JSON}: the build nested {levels} level(s) of "
+                        "refinement windows, which size.structured (the base level only) does "
+                        "not hold; mesh with --background pos (size.pos holds every level), or "
+                        "set [grid] finest = resolution to build without nesting")
+
 
 def _threshold(gmsh, curve_piece: dict, geometry: SeaGeometry, fc) -> int:
     """gmsh's Distance field on the coast curves through a Threshold field: the ramp of Eq. 4-5

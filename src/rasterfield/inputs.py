@@ -125,6 +125,34 @@ def prepare(config: Config, timings: Timings | None = None,
     return inputs
 
 
+def nested_inputs(inputs: Inputs, parent: Grid, box: Box) -> Inputs:
+    """The inputs of a nested refinement window: the cells ``box`` of ``parent`` (a grid of
+    ``inputs`` or of a window of it), each cut into 2 x 2 cells of half the size.
+
+    The coastlines and sets are those of ``inputs``: they were read within the reach of the
+    whole grid, and a window lies inside the grid, so every source that can decide a value in
+    it is there. Each field gets its own window of the finer grid and its own source-bounded
+    halo (:func:`plan_windows`), so the window's fields are those a uniform build at the finer
+    resolution would give on the same cells.
+
+    Raises GridError when the largest array a field of the window is computed on does not fit
+    in the available memory.
+    """
+    r = parent.resolution
+    grid = Grid(parent.xmin + box.col0 * r, parent.ymax - box.row0 * r, r / 2,
+                (2 * box.shape[0], 2 * box.shape[1]), parent.crs)
+    reach = inputs.halo * inputs.grid.resolution  # what the base grid's halo covers
+    halo = math.ceil(reach / grid.resolution) if reach > 0 else 0
+    nested = Inputs(inputs.config, grid, grid.padded(halo), halo, inputs.coastlines,
+                    inputs.sets, inputs.skipped)
+    nested.windows, nested.all_array = plan_windows(nested)
+    largest = max([w.array.size for w in nested.windows.values()] + [nested.all_array.size])
+    check_memory(largest, BYTES_PER_CELL,
+                 f"nested window {grid.ny} x {grid.nx} at {grid.resolution:g}: the largest "
+                 "array a field is computed on")
+    return nested
+
+
 def plan_windows(inputs: Inputs, full_halo: bool = False) -> tuple[dict, Box]:
     """The :class:`FieldWindow` of every field and where the distance to all coastlines is
     needed.

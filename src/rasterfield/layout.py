@@ -13,6 +13,7 @@ SIZE_POS = "size.pos"
 SIZE_STRUCTURED = "size.structured"
 SIZE_PNG = "size.png"
 FIELDS_DIR = "fields"
+WINDOWS_DIR = "windows"
 CRITERIA_DIR = "criteria"
 MESH_MSH = "mesh.msh"
 MESH_JSON = "mesh.json"
@@ -35,8 +36,15 @@ def criterion_tif(name: str) -> str:
     return f"{CRITERIA_DIR}/{name}.tif"
 
 
+def window_tif(level: int, index: int) -> str:
+    """A nested refinement window's size grid (``index``: its position in build.json's
+    ``nesting.windows``)."""
+    return f"{WINDOWS_DIR}/level{level}_{index}.tif"
+
+
 def build_files(config, plot: bool = True) -> list[str]:
-    """Every file a build of ``config`` writes."""
+    """Every file a build of ``config`` writes, but for the nested windows' (:func:`window_tif`),
+    whose number only the build knows."""
     files = [SIZE_TIF, SIZE_POS, SIZE_STRUCTURED, BUILD_JSON]
     files += [f(fc.name) for fc in config.fields for f in (field_tif, criterion_tif)]
     return files + ([SIZE_PNG] if plot else [])
@@ -54,7 +62,7 @@ def is_build_output(relpath: str) -> bool:
     too."""
     top = relpath.split("/", 1)[0]
     return (relpath in (SIZE_TIF, SIZE_POS, SIZE_STRUCTURED, SIZE_PNG, BUILD_JSON)
-            or top in (FIELDS_DIR, CRITERIA_DIR) or is_mesh_output(relpath)
+            or top in (FIELDS_DIR, CRITERIA_DIR, WINDOWS_DIR) or is_mesh_output(relpath)
             or relpath in COMPARE_FILES)
 
 

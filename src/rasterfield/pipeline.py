@@ -12,7 +12,7 @@ import json
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -197,7 +197,11 @@ def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | Non
 @dataclass
 class SizeGrid:
     """The final size field on the output grid, in grid CRS units (what gmsh reads; on a
-    stereographic grid the true size times the scale factor), and what was computed on the way."""
+    stereographic grid the true size times the scale factor), and what was computed on the way.
+
+    ``windows``: the nested refinement windows (:class:`rasterfield.nesting.Window`, coarsest
+    level first), each with its own finer size grid; empty when nothing was under-resolved or
+    nesting is off (``[grid] finest = resolution``)."""
 
     grid: Grid
     size: np.ndarray
@@ -206,36 +210,80 @@ class SizeGrid:
     inputs: Inputs
     timings: Timings
     work_cells: dict
+    windows: list = field(default_factory=list)
+    finest: float = 0.0
 
 
 def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
-              timings=None) -> SizeGrid:
-    """The minimum over all fields of their ramped sizes, floored at ``[size] floor``.
+              timings=None, nest: bool = True) -> SizeGrid:
+    """The minimum over all fields of their ramped sizes, floored at ``[size] floor``, and the
+    nested refinement windows where the grid under-resolves a field
+    (:func:`rasterfield.nesting.refine`; not with ``nest=False``).
 
-    ``sink(FieldResult)`` is called with each field as it is computed (the build writes its
-    GeoTIFFs there); with ``keep_fields`` the results are kept in ``SizeGrid.fields``, else a
-    summary dict of each. ``inputs`` (from :func:`prepare`) saves reading the coastlines again.
+    ``sink(FieldResult)`` is called with each field of the base grid as it is computed (the
+    build writes its GeoTIFFs there); with ``keep_fields`` the results are kept in
+    ``SizeGrid.fields``, else a summary dict of each. ``inputs`` (from :func:`prepare`) saves
+    reading the coastlines again.
     """
+    from rasterfield import nesting
+
     timings = timings or Timings()
     inputs = inputs or prepare(config, timings)
-    size = np.full(inputs.grid.shape, np.inf, np.float32)
+    floor = floor_of(config, inputs.grid)
+    level = level_size(inputs, timings, floor, sink=sink, keep_fields=keep_fields)
+    finest = nesting.finest_of(config, inputs.grid)
+    windows = nesting.refine(inputs, level.under_resolved, timings, finest) if nest else []
+    work_cells = _work_cells(level.field_cells, level.work)
+    if windows:
+        nested = sum(w.work_cells for w in windows)
+        work_cells = {**work_cells, "nested_windows": nested,
+                      "total": work_cells["total"] + nested,
+                      "largest": max(work_cells["largest"], *(w.largest for w in windows))}
+    return SizeGrid(inputs.grid, level.size, floor, level.fields, inputs, timings, work_cells,
+                    windows, finest)
+
+
+@dataclass
+class LevelSize:
+    """The size grid of one level (the base grid or a nested window) and what came with it:
+    the field results or summaries, the cells each field's transforms ran on, the shared
+    :class:`Work`, and the cells a finer level should refine
+    (:func:`rasterfield.nesting.under_resolved`; bool, the grid's shape)."""
+
+    size: np.ndarray
+    fields: list
+    field_cells: dict
+    work: Work
+    under_resolved: np.ndarray
+
+
+def level_size(inputs: Inputs, timings: Timings, floor: float, sink=None,
+               keep_fields: bool = False) -> LevelSize:
+    """The minimum over all fields of their ramped sizes on ``inputs.grid``, floored at
+    ``floor`` (true length) and graded by ``[size] gradation`` on that grid alone, in grid CRS
+    units; see :func:`size_grid`."""
+    from rasterfield.nesting import under_resolved
+
+    config = inputs.config
+    grid = inputs.grid
+    size = np.full(grid.shape, np.inf, np.float32)
+    flag = np.zeros(grid.shape, bool)
     summaries = []
     work = Work(inputs, timings)
     field_cells = {}
     for result in iter_fields(inputs, timings, work):
         field_cells[result.config.name] = result.info["work_cells"]
         np.minimum(size, result.size, out=size)
+        flag |= under_resolved(result, grid.resolution)
         summaries.append(result if keep_fields else _summary(result))
         if sink is not None:
             sink(result)
         del result
-    floor = floor_of(config, inputs.grid)
-    final_size(size, floor, inputs.grid)
+    final_size(size, floor, grid)
     if config.size.gradation:
         with timings.stage("gradation"):
-            gradation(size, inputs.grid.resolution, config.size.gradation)
-    return SizeGrid(inputs.grid, size, floor, summaries, inputs, timings,
-                    _work_cells(field_cells, work))
+            gradation(size, grid.resolution, config.size.gradation)
+    return LevelSize(size, summaries, field_cells, work, flag)
 
 
 def _work_cells(field_cells: dict, work: Work) -> dict:
@@ -290,6 +338,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
                 plot: bool = True) -> dict:
     """Compute the size field and write every build output into ``folder`` (a staging folder:
     no transaction here), ``build.json`` last with the manifest of the others."""
+    from rasterfield import nesting
     from rasterfield.io.geotiff import write_geotiff
     from rasterfield.io.pos import write_pos
     from rasterfield.io.structured import write_structured
@@ -317,8 +366,20 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         write_geotiff(folder / layout.SIZE_TIF, size, grid, "size", land=land)
     with timings.stage("write size.structured"):
         write_structured(folder / layout.SIZE_STRUCTURED, size, grid)
+    windows = result.windows
+    window_files = []
+    for k, w in enumerate(windows):
+        window_files.append(layout.window_tif(w.level, k))
+        with timings.stage("write nested windows"):
+            write_geotiff(folder / window_files[-1], w.size, w.grid, f"size (level {w.level})")
     with timings.stage("write size.pos"):
-        pos = write_pos(folder / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
+        if windows:
+            from rasterfield.io.pos import write_nested_pos
+
+            pos = write_nested_pos(folder / layout.SIZE_POS, _pos_levels(size, grid, windows),
+                                   tolerance=pos_tolerance)
+        else:
+            pos = write_pos(folder / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
     if plot:
         from rasterfield.plot import plot_size
         with timings.stage("write size.png"):
@@ -340,6 +401,8 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
                        "invalid_polygons": inputs.coastlines.invalid if inputs.coastlines else 0,
                        "skipped": inputs.skipped,
                        "sets": {k: int(v.size) for k, v in inputs.sets.items()}},
+        "nesting": {**nesting.report(windows, result.finest),
+                    "files": window_files},
         "pos": pos,
         "timings_s": timings.stages,
         "peak_memory_after_stage_bytes": timings.peaks,
@@ -348,6 +411,18 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     }
     report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / grid.size
     written = [f for f in layout.build_files(config, plot) if f != layout.BUILD_JSON]
+    written += window_files
     report["manifest"] = manifest(folder, written)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
+
+
+def _pos_levels(size: np.ndarray, grid: Grid, windows: list) -> list:
+    """The levels of :func:`rasterfield.io.pos.write_nested_pos`: the base grid and every
+    window, each with the bounds of the windows directly inside it."""
+    from rasterfield.nesting import children
+
+    levels = [(size, grid, [c.grid.bounds for c in children(windows, None)])]
+    for k, w in enumerate(windows):
+        levels.append((w.size, w.grid, [c.grid.bounds for c in children(windows, k)]))
+    return levels

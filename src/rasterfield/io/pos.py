@@ -271,3 +271,130 @@ def _quad_records(nodes, x, y, r0, r1, c0, c1):
     rec[:, 14] = nodes[r0, c1]
     rec[:, 15] = nodes[r0, c0]
     return rec
+
+
+def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
+    """Write a base size grid and its nested refinement windows as one binary .pos view.
+
+    Each level is merged into a quadtree as :func:`write_pos` does, and the quadrangles of a
+    level stop at the bounds of its child windows, which the children's own quadrangles fill
+    (their lattice is padded to their bounds); so every point of the base grid's bounds lies in
+    the quadrangles of exactly one level, the finest one there, and gmsh's PostView field needs
+    nothing else. A quadrangle that crosses a child's edge is cut into unit lattice cells and
+    those that cross it into the rectangles on either side of the edge, keeping the outer ones
+    with the level's bilinear values at their corners (exact: no error added).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output file, written under a temporary name and renamed.
+    levels : list of (values, grid, holes)
+        ``values`` (``grid.shape``, CRS units, finite and > 0) and ``grid`` of each level, and
+        ``holes``: the bounds ``(xmin, ymin, xmax, ymax)`` of its child windows, which must lie
+        on the level's cell edges, inside its bounds, and not overlap one another.
+    tolerance, name
+        As for :func:`write_pos`.
+
+    Returns
+    -------
+    dict
+        As :func:`write_pos`, ``cells`` counting every level's quadrangles, with ``levels``:
+        per level ``cells`` and ``max_rel_error``.
+    """
+    tolerance = float(tolerance)
+    if not (math.isfinite(tolerance) and tolerance >= 0):
+        raise ValueError(f"tolerance must be a finite number >= 0, got {tolerance}")
+    stored_name = _view_name(name)
+    parts, per_level = [], []
+    for values, grid, holes in levels:
+        values = np.asarray(values)
+        check_sizes(values, grid, "gmsh's PostView field crops sizes <= 0 (CropNegativeValues) "
+                                  "and NaN or infinite sizes break the sizing")
+        nodes, x, y = _padded_lattice(values, grid)
+        r0, r1, c0, c1, max_err = _quadtree(nodes, x, y, tolerance)
+        records = _quad_records(nodes, x, y, r0, r1, c0, c1)
+        if holes:
+            records = _outside_holes(records, nodes, x, y, r0, r1, c0, c1, holes)
+        parts.append(records)
+        per_level.append({"cells": int(len(records)), "max_rel_error": float(max_err)})
+    count = sum(len(p) for p in parts)
+    if count > _MAX_SQ:
+        raise ValueError(f"{count:,} quadrangles, but gmsh reads at most {_MAX_SQ:,} in one view; "
+                         "use a larger tolerance or a coarser [grid] finest")
+    counts = [0] * 28
+    counts[_SQ_COUNT_INDEX] = count
+    header = (f"$PostFormat\n1.3 1 8\n$EndPostFormat\n$View\n"
+              f"{stored_name} 1 {' '.join(map(str, counts))}\n").encode("ascii")
+    with atomic_path(path) as tmp, disk_full_errors(path):
+        with open(tmp, "wb") as f:
+            f.write(header)
+            np.array([1], dtype="<i4").tofile(f)
+            np.array([0.0], dtype="<f8").tofile(f)
+            for records in parts:
+                records.tofile(f)
+            f.write(b"\n$EndView\n")
+        nbytes = Path(tmp).stat().st_size
+    return {"cells": int(count), "grid_cells": int(levels[0][1].size),
+            "max_rel_error": max(p["max_rel_error"] for p in per_level), "bytes": int(nbytes),
+            "tolerance": tolerance, "levels": per_level}
+
+
+def _outside_holes(records, nodes, x, y, r0, r1, c0, c1, holes):
+    """The SQ records of the blocks ``r0..c1`` with the parts inside ``holes`` taken out (see
+    :func:`write_nested_pos`)."""
+    holes = np.asarray(holes, float).reshape(-1, 4)
+    bx0, bx1 = x[c0], x[c1]
+    by0, by1 = y[r1], y[r0]  # south, north
+    hit = np.zeros(len(records), bool)
+    for hx0, hy0, hx1, hy1 in holes:
+        hit |= (bx0 < hx1) & (bx1 > hx0) & (by0 < hy1) & (by1 > hy0)
+    keep = [records[~hit]]
+    # the blocks that meet a hole, as unit lattice cells
+    rr, cc = [], []
+    for a, b, c, d in zip(r0[hit], r1[hit], c0[hit], c1[hit]):
+        i, j = np.meshgrid(np.arange(a, b), np.arange(c, d), indexing="ij")
+        rr.append(i.ravel())
+        cc.append(j.ravel())
+    if not rr:
+        return records
+    i, j = np.concatenate(rr), np.concatenate(cc)
+    ux0, ux1, uy0, uy1 = x[j], x[j + 1], y[i + 1], y[i]
+    # cut each unit cell at the hole edges that run through it: up to 3 x 3 rectangles
+    xs = [ux0, ux1]
+    ys = [uy0, uy1]
+    for hx0, hy0, hx1, hy1 in holes:
+        for e, lo, hi, cuts in ((hx0, ux0, ux1, xs), (hx1, ux0, ux1, xs),
+                                (hy0, uy0, uy1, ys), (hy1, uy0, uy1, ys)):
+            cuts.append(np.where((lo < e) & (e < hi), e, lo))
+    xs = np.sort(np.column_stack(xs), axis=1)
+    ys = np.sort(np.column_stack(ys), axis=1)
+    n00, n01 = nodes[i + 1, j], nodes[i + 1, j + 1]  # south-west, south-east
+    n11, n10 = nodes[i, j + 1], nodes[i, j]  # north-east, north-west
+    out = []
+    for a in range(xs.shape[1] - 1):
+        for b in range(ys.shape[1] - 1):
+            sx0, sx1, sy0, sy1 = xs[:, a], xs[:, a + 1], ys[:, b], ys[:, b + 1]
+            cx, cy = (sx0 + sx1) / 2, (sy0 + sy1) / 2
+            ok = (sx1 > sx0) & (sy1 > sy0)
+            for hx0, hy0, hx1, hy1 in holes:
+                ok &= ~((cx > hx0) & (cx < hx1) & (cy > hy0) & (cy < hy1))
+            if not ok.any():
+                continue
+
+            def value(px, py):
+                tx = (px - ux0) / (ux1 - ux0)
+                ty = (py - uy0) / (uy1 - uy0)
+                return ((n00 * (1 - tx) + n01 * tx) * (1 - ty)
+                        + (n10 * (1 - tx) + n11 * tx) * ty)[ok]
+
+            rec = np.zeros((int(ok.sum()), _DOUBLES_PER_SQ), dtype="<f8")
+            rec[:, 0] = rec[:, 3] = sx0[ok]
+            rec[:, 1] = rec[:, 2] = sx1[ok]
+            rec[:, 4] = rec[:, 5] = sy0[ok]
+            rec[:, 6] = rec[:, 7] = sy1[ok]
+            rec[:, 12] = value(sx0, sy0)
+            rec[:, 13] = value(sx1, sy0)
+            rec[:, 14] = value(sx1, sy1)
+            rec[:, 15] = value(sx0, sy1)
+            out.append(rec)
+    return np.concatenate(keep + out)

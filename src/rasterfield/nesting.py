@@ -1,0 +1,194 @@
+"""Nested refinement windows: the fields recomputed on finer grids where the base grid
+under-resolves them.
+
+The raster sees nothing narrower than its cells: a width computed from two EDTs is off by up to
+1.42 h (two half cell diagonals), and the floor of a tenth of a cell caps w / n. After the base
+grid, the cells where a field is under-resolved (:func:`under_resolved`) are grouped into
+rectangles (:func:`refine_boxes`); each becomes a window of half the cell size, on which every
+field is computed again with its own exact, source-bounded halo
+(:func:`rasterfield.inputs.nested_inputs`): inside a window the fields are those of a uniform
+build at the finer resolution. Windows nest recursively, halving the cell size per level, until
+nothing is under-resolved or the next level would be finer than ``[grid] finest``.
+
+The rule (per coastline field, cells where its ramp is not flat, ``f_min < f < f_max``):
+
+- a width field (strait, group) is under-resolved where ``w = n f < 14 h``: the raster width
+  error, up to 1.42 h, is then above 10% of w, and elements across (w / size) carry the same
+  relative error: 10% keeps the count within the 0.8 n the mesh report asks for, whatever n is;
+- any other coastline field (proximity) where its size is below 2 h: the grid then cannot hold
+  the variation of a size smaller than two of its cells.
+
+Each level floors its sizes at ``[size] floor``, or when none is set at a tenth of its own cell
+size. ``[size] gradation`` is applied on each level's grid alone: it does *not* hold across
+levels (a window's sizes can step down from the base sizes at the window's edge).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from rasterfield.config import DEFAULT_FINEST_DIVISOR
+from rasterfield.grid import Box, Grid
+from rasterfield.timing import Timings
+
+log = logging.getLogger(__name__)
+
+WIDTH_CELLS = 14.0
+"""A width is under-resolved below this many cells (error 1.42 h > 10% of w)."""
+SIZE_CELLS = 2.0
+"""Any other field's size is under-resolved below this many cells."""
+MARGIN = 4
+"""Cells of the parent level added around the under-resolved cells of a window."""
+
+
+@dataclass
+class Window:
+    """One nested refinement window.
+
+    ``level`` (1 for the first nesting), ``grid`` (its cells, half the parent's size),
+    ``size`` (the window's size grid, grid CRS units, as the base grid's), ``parent`` (index of
+    the parent window in the list :func:`refine` returns, None for the base grid), ``box``
+    (its cells in the parent's grid), ``fields`` (summaries of its fields), ``work_cells``
+    (cells its transforms ran on) and ``largest`` (its largest such array).
+    """
+
+    level: int
+    grid: Grid
+    size: np.ndarray
+    parent: int | None
+    box: Box
+    fields: list
+    work_cells: int
+    largest: int
+
+
+def finest_of(config, grid: Grid) -> float:
+    """``[grid] finest``, else the base resolution / :data:`DEFAULT_FINEST_DIVISOR` (CRS
+    units)."""
+    return config.grid.finest or grid.resolution / DEFAULT_FINEST_DIVISOR
+
+
+def under_resolved(result, h: float) -> np.ndarray:
+    """Cells of a field (:class:`rasterfield.pipeline.FieldResult`) that a grid of cell size
+    ``h`` (CRS units) under-resolves: bool, the field's shape (see the module's rule).
+    Bathymetry fields never are: a grid finer than the DEM adds nothing."""
+    from rasterfield import criteria
+
+    fc = result.config
+    c = criteria.of(fc)
+    f = result.criterion
+    if c.needs != "coastlines":
+        return np.zeros(f.shape, bool)
+    active = (f > np.float32(fc.f_min)) & (f < np.float32(fc.f_max))
+    if c.is_width:
+        return active & (f * np.float32(fc.params["n"]) < np.float32(WIDTH_CELLS * h))
+    return active & (result.size < np.float32(SIZE_CELLS * h))
+
+
+def refine_boxes(flag: np.ndarray, margin: int = MARGIN) -> list[Box]:
+    """Disjoint rectangles holding every flagged cell with ``margin`` cells around it, clipped to
+    the grid: 8-connected clusters of flagged cells, each boxed and grown, boxes that overlap
+    or touch merged, until none do. In the cells of ``flag``'s grid."""
+    from scipy import ndimage
+
+    if not flag.any():
+        return []
+    ny, nx = flag.shape
+    mask = flag
+    count = -1
+    while True:
+        labels, n = ndimage.label(mask, structure=np.ones((3, 3), bool))
+        boxes = [Box(max(0, s[0].start - margin), min(ny, s[0].stop + margin),
+                     max(0, s[1].start - margin), min(nx, s[1].stop + margin))
+                 for s in ndimage.find_objects(labels)]
+        if n == count:
+            return boxes
+        count = n
+        mask = np.zeros(flag.shape, bool)
+        for b in boxes:
+            mask[b.row0:b.row1, b.col0:b.col1] = True
+        margin = 0  # grown once; later rounds only merge
+
+
+def refine(inputs, flag: np.ndarray, timings, finest: float) -> list[Window]:
+    """Nested refinement windows below the base grid of ``inputs`` whose cells ``flag`` (bool,
+    the grid's shape) are under-resolved, recursively, none finer than ``finest`` (CRS units).
+
+    Returns the windows, every parent before its children.
+    """
+    from rasterfield.inputs import nested_inputs
+    from rasterfield.pipeline import level_size
+
+    windows: list[Window] = []
+    todo = [(0, inputs.grid, flag, None)]
+    while todo:
+        level, grid, flag, parent = todo.pop(0)
+        # the next level's cells would be finer than ``finest``: stop (rounding aside)
+        if grid.resolution / 2 < finest * (1 - 1e-9):
+            if flag.any():
+                log.info("level %d (cell %g): %d cells still under-resolved; [grid] finest = %g "
+                         "stops the nesting", level, grid.resolution, int(flag.sum()), finest)
+            continue
+        for box in refine_boxes(flag):
+            with timings.stage(f"nested level {level + 1}"):
+                sub = nested_inputs(inputs, grid, box)
+                floor = inputs.config.size.floor or sub.grid.resolution / 10
+                # own timings: the stages of a window are not those of the base grid
+                done = level_size(sub, Timings(), floor)
+            cells = sum(done.field_cells.values()) + done.work.all_cells
+            largest = max([*done.field_cells.values(), done.work.all_cells])
+            windows.append(Window(level + 1, sub.grid, done.size, parent, box, done.fields,
+                                  cells, largest))
+            log.info("nested level %d: window %d x %d cells of %g at %s", level + 1,
+                     sub.grid.ny, sub.grid.nx, sub.grid.resolution, list(sub.grid.bounds))
+            todo.append((level + 1, sub.grid, done.under_resolved, len(windows) - 1))
+    return windows
+
+
+def levels_of(windows: list[Window]) -> int:
+    """The number of nested levels (0 without windows)."""
+    return max((w.level for w in windows), default=0)
+
+
+def children(windows: list[Window], parent: int | None) -> list[Window]:
+    """The windows directly inside ``parent`` (an index into ``windows``; None: the base)."""
+    return [w for w in windows if w.parent == parent]
+
+
+def composite(base: np.ndarray, grid: Grid, windows: list[Window], x, y) -> np.ndarray:
+    """The nested size field at points (``x``, ``y``, CRS units): bilinear in the finest level
+    holding each point (a window holds the points of its bounds), as gmsh's PostView reads
+    ``size.pos``. float64, the shape of ``x``."""
+    from rasterfield.grid import bilinear
+
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    out = bilinear(base, grid, x, y)
+    for w in windows:  # parents come first, so finer levels overwrite coarser ones
+        xmin, ymin, xmax, ymax = w.grid.bounds
+        inside = (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
+        if inside.any():
+            out[inside] = bilinear(w.size, w.grid, x[inside], y[inside])
+    return out
+
+
+def report(windows: list[Window], finest: float) -> dict:
+    """What ``build.json`` says of the nesting (files are added by the build)."""
+    return {"finest": finest, "levels": levels_of(windows),
+            "rule": {"width_cells": WIDTH_CELLS, "size_cells": SIZE_CELLS, "margin": MARGIN},
+            "gradation": "per level (does not hold across levels)",
+            "windows": [{"level": w.level, "bounds": list(w.grid.bounds),
+                         "resolution": w.grid.resolution, "shape": list(w.grid.shape),
+                         "parent": w.parent, "work_cells": w.work_cells,
+                         "size_min": float(w.size.min())} for w in windows]}
+
+
+def cells_per_level(windows: list[Window]) -> dict:
+    """Cells of the windows per level."""
+    out: dict = {}
+    for w in windows:
+        out[w.level] = out.get(w.level, 0) + w.grid.size
+    return out
