@@ -58,9 +58,15 @@ class CoastlinesConfig:
 
 @dataclass(frozen=True)
 class SetConfig:
+    """``[sets.X]``: coastlines by ``ids`` or by a ``within`` box, or every coastline when only
+    ``clip`` is given; ``clip`` (a box ``(xmin, ymin, xmax, ymax)`` in the grid CRS, or the
+    path of a polygon file) keeps only the parts of those coastlines inside it, for strait and
+    proximity fields (:func:`rasterfield.inputs.clip_sets`)."""
+
     name: str
     ids: tuple[str, ...] | None = None
     within: tuple[float, float, float, float] | None = None
+    clip: tuple[float, float, float, float] | Path | None = None
 
 
 @dataclass(frozen=True)
@@ -195,11 +201,19 @@ def parse_config(raw: dict, path: Path) -> Config:
     grid = _grid(_table(raw, "grid", where, required=True), where)
     coastlines = _coastlines(_table(raw, "coastlines", where), where, base) \
         if "coastlines" in raw else None
-    sets = _sets(_table(raw, "sets", where), where)
+    sets = _sets(_table(raw, "sets", where), where, base)
     fields_raw = raw.get("fields")
     if not isinstance(fields_raw, list) or not fields_raw:
         raise ConfigError(f"{where}: at least one [[fields]] table is needed")
     fields = tuple(_field(f, k, where, sets) for k, f in enumerate(fields_raw, 1))
+    for f in fields:
+        for role, name in criteria.of(f).sets(f).items():
+            if sets[name].clip is not None and criteria.of(f).whole_coastlines:
+                raise ConfigError(
+                    f"{where}: field {f.name!r}: {role} = {name!r} is a clipped set, but a "
+                    f"{f.criterion} field needs whole coastlines (pieces of one coastline meet "
+                    "at the clip edge, where the distance to the nearest different coastline "
+                    "would be 0); drop 'clip' or use a set without it")
     names = [f.name for f in fields]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -279,21 +293,38 @@ def _coastlines(c: dict, where: str, base: Path) -> CoastlinesConfig:
     )
 
 
-def _sets(table: dict, where: str) -> dict[str, SetConfig]:
+def _sets(table: dict, where: str, base: Path) -> dict[str, SetConfig]:
     sets = {}
     for name, s in table.items():
         sec = f"[sets.{name}]"
         if not isinstance(s, dict):
             raise ConfigError(f"{where}: {sec} must be a table")
-        _known(s, {"ids", "within"}, where, sec)
-        if ("ids" in s) == ("within" in s):
-            raise ConfigError(f"{where}: {sec} needs exactly one of 'ids' or 'within'")
+        _known(s, {"ids", "within", "clip"}, where, sec)
+        if ("ids" in s and "within" in s) or not ({"ids", "within", "clip"} & set(s)):
+            raise ConfigError(f"{where}: {sec} needs exactly one of 'ids' or 'within' (or only "
+                              "'clip': the parts of every coastline inside it)")
         ids = s.get("ids")
         if ids is not None and (not isinstance(ids, list) or not ids):
             raise ConfigError(f"{where}: {sec} ids must be a non-empty list of coastline ids")
         sets[name] = SetConfig(name, tuple(str(i) for i in ids) if ids is not None else None,
-                               _box(s, "within", where, sec))
+                               _box(s, "within", where, sec), _clip(s, where, sec, base))
     return sets
+
+
+def _clip(s: dict, where: str, sec: str, base: Path):
+    """``clip``: a box [xmin, ymin, xmax, ymax] (grid CRS) or the path of a polygon file."""
+    if "clip" not in s:
+        return None
+    v = s["clip"]
+    if isinstance(v, str):
+        path = _path(base, v)
+        if not path.is_file():
+            raise ConfigError(f"{where}: {sec}: clip = {v!r}: no such polygon file ({path})")
+        return path
+    if not isinstance(v, list):
+        raise ConfigError(f"{where}: {sec}: clip must be a box [xmin, ymin, xmax, ymax] in the "
+                          f"grid CRS or the path of a polygon file, got {v!r}")
+    return _box(s, "clip", where, sec)
 
 
 def _bathymetry(b: dict, where: str, base: Path) -> dict:

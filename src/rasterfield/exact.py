@@ -211,7 +211,16 @@ class ExactField:
     """
 
     def __init__(self, coastlines, sets, fields, grid, floor, spacing: float | None = None,
-                 reduce: bool = True):
+                 reduce: bool = True, pieces=None):
+        if pieces is not None:
+            # clipped sets: their pieces and the rests of their coastlines are lines of their own
+            from rasterfield.coastlines import Coastlines
+
+            self.whole = len(coastlines)
+            coastlines = Coastlines(pieces.ids, pieces.lines,
+                                    np.full(len(pieces.lines), None, dtype=object))
+            sets = pieces.members
+        self._pieces = pieces
         self.coastlines = coastlines
         self.sets = sets
         self.grid = grid
@@ -223,7 +232,8 @@ class ExactField:
         # a true criterion below f_max can come from a projected distance up to k_max times its
         # reach, so that is how far the searches must go
         self._k_max = 1.0 if k is None else float(max(k[0, 0], k[0, -1], k[-1, 0], k[-1, -1]))
-        self.everything = np.arange(len(coastlines))
+        # the whole coastlines (pieces of clipped sets are parts of them)
+        self.everything = np.arange(len(coastlines) if pieces is None else self.whole)
         self._segments = _segments(coastlines.lines)
         self._indexes = {}
         self._plans = {}
@@ -245,7 +255,7 @@ class ExactField:
         """From :func:`rasterfield.inputs.prepare`: the same coastlines, sets and grid as the
         raster pipeline reads."""
         return cls(inputs.coastlines, inputs.sets, inputs.config.fields, inputs.grid,
-                   floor_of(inputs.config, inputs.grid), **kwargs)
+                   floor_of(inputs.config, inputs.grid), pieces=inputs.pieces, **kwargs)
 
     @classmethod
     def from_config(cls, config, **kwargs) -> "ExactField":
@@ -279,6 +289,16 @@ class ExactField:
             raise ConfigError(f"field {fc.name!r}: set {name!r} has no coastline in reach of "
                               "the grid")
         return pos
+
+    def complement(self, fc: FieldConfig, positions) -> np.ndarray:
+        """Positions of every coastline but those at ``positions`` (the field's sets), for its
+        cut-off: a coastline the field's sets clip counts only by what is left of it outside
+        the clips (:class:`rasterfield.inputs.Pieces`)."""
+        other = np.setdiff1d(self.everything, positions)
+        if self._pieces is not None and fc.name in self._pieces.rest:
+            origins, rest = self._pieces.rest[fc.name]
+            other = np.union1d(np.setdiff1d(other, origins), rest)
+        return other
 
     def reach(self, fc: FieldConfig) -> float:
         """How far the searches of a field go (grid CRS units): its reach times the largest

@@ -21,6 +21,7 @@ import logging
 import math
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import shapely
@@ -71,6 +72,40 @@ class Inputs:
     skipped: dict
     windows: dict = field(default_factory=dict)
     all_array: Box = EMPTY
+    pieces: "Pieces | None" = None
+
+    @property
+    def source_lines(self) -> np.ndarray:
+        """The lines the raster fields are computed from: every coastline, then the clipped
+        pieces (:class:`Pieces`)."""
+        return self.coastlines.lines if self.pieces is None else self.pieces.lines
+
+    @property
+    def members(self) -> dict:
+        """Set name -> positions into :attr:`source_lines`: a clipped set's pieces, else its
+        coastlines (as :attr:`sets`)."""
+        return self.sets if self.pieces is None else self.pieces.members
+
+
+@dataclass
+class Pieces:
+    """The coastlines cut by the ``clip`` of their sets (:func:`clip_sets`).
+
+    ``lines``: every coastline (positions as in the Coastlines), then the pieces inside each
+    clipped set's clip, then for every field the rest of each coastline it clips (outside the
+    union of that field's clips). ``ids`` name them (``"<id> [clip <set>]"``,
+    ``"<id> [rest of <field>]"``); ``origin`` is the coastline each line is from; ``members``
+    maps each set to positions into ``lines`` (a clipped set's pieces, else its coastlines);
+    ``rest`` maps each field that reads a clipped set to ``(origins, rest positions)``: the
+    coastlines it clips and what is left of them, for the exact evaluator's cut-off (the
+    raster needs no rest: the distance to all coastlines already holds it).
+    """
+
+    lines: np.ndarray
+    ids: list
+    origin: np.ndarray
+    members: dict
+    rest: dict
 
 
 def prepare(config: Config, timings: Timings | None = None,
@@ -114,9 +149,13 @@ def prepare(config: Config, timings: Timings | None = None,
         coast, sets, skipped = _drop_outside(coast, sets, work, config)
         log.info("%d coastlines in reach of the grid; skipped: %s", len(coast),
                  skipped or "none")
-        for fc in config.fields:
-            criteria.of(fc).validate(fc, sets, coast.ids)
     inputs = Inputs(config, grid, work, halo, coast, sets, skipped)
+    if coast is not None:
+        inputs.pieces = clip_sets(config, coast, sets, grid.crs)
+        ids = coast.ids if inputs.pieces is None else inputs.pieces.ids
+        for fc in config.fields:
+            # on the pieces: Eq. 11 holds for clipped sets of one coastline that do not overlap
+            criteria.of(fc).validate(fc, inputs.members, ids)
     inputs.windows, inputs.all_array = plan_windows(inputs, full_halo=not windows)
     largest = max([w.array.size for w in inputs.windows.values()] + [inputs.all_array.size])
     if windows:
@@ -125,15 +164,116 @@ def prepare(config: Config, timings: Timings | None = None,
     return inputs
 
 
-def nested_inputs(inputs: Inputs, parent: Grid, box: Box) -> Inputs:
+def clip_sets(config: Config, coast: Coastlines, sets: dict, crs) -> Pieces | None:
+    """Cut the coastlines of every set with a ``clip`` to the parts inside it (None when no set
+    has one).
+
+    A clipped piece and the rest of its coastline are different coastlines for the fields that
+    read the set: where the nearest coastline is the rest, the cut-off gives f_max. Eq. 11 is
+    checked on the pieces: two sets of one field that share a coastline must not share a
+    stretch of it (their pieces may meet at a point).
+
+    Raises ConfigError naming the set when its clip holds no part of its coastlines, when a
+    polygon file holds no polygon, or when two sets of a field overlap along a coastline.
+    """
+    clipped = {name: s for name, s in config.sets.items() if s.clip is not None}
+    if not clipped:
+        return None
+    lines = list(coast.lines)
+    ids = list(coast.ids)
+    origin = list(range(len(coast)))
+    members = dict(sets)
+    regions = {}
+    for name, s in clipped.items():
+        region = _clip_region(config, s, crs)
+        regions[name] = region
+        pos = []
+        for m in sets[name]:
+            piece = _linear(shapely.intersection(coast.lines[m], region))
+            if piece is not None:
+                pos.append(len(lines))
+                lines.append(piece)
+                ids.append(f"{coast.ids[m]} [clip {name}]")
+                origin.append(int(m))
+        if not pos:
+            raise ConfigError(f"{config.path}: [sets.{name}]: clip holds no part of the set's "
+                              f"{len(sets[name])} coastline(s)")
+        members[name] = np.array(pos, np.int64)
+    origin_of = np.array(origin, np.int64)
+    rest = {}
+    for fc in config.fields:
+        roles = criteria.of(fc).sets(fc)
+        _check_disjoint(config, fc, roles, members, origin_of, lines, ids)
+        mine = [n for n in roles.values() if n in clipped]
+        if not mine:
+            continue
+        origins = np.unique(np.concatenate([origin_of[members[n]] for n in mine]))
+        pos = []
+        for o in origins:
+            cut = shapely.union_all([regions[n] for n in mine if o in origin_of[members[n]]])
+            left = _linear(shapely.difference(coast.lines[o], cut))
+            if left is not None:
+                pos.append(len(lines))
+                lines.append(left)
+                ids.append(f"{coast.ids[o]} [rest of {fc.name}]")
+                origin.append(int(o))
+        rest[fc.name] = (origins, np.array(pos, np.int64))
+    return Pieces(np.array(lines, dtype=object), ids, np.array(origin, np.int64), members, rest)
+
+
+def _clip_region(config: Config, s, crs):
+    """The clip of a set as a polygon in the grid CRS."""
+    if not isinstance(s.clip, Path):
+        return shapely.box(*s.clip)
+    from rasterfield.coastlines import CoastlineError
+
+    try:
+        polygons = read_coastlines(s.clip, crs).land
+    except CoastlineError as exc:
+        raise ConfigError(f"{config.path}: [sets.{s.name}]: clip: {exc}") from None
+    polygons = [p for p in polygons if p is not None]
+    if not polygons:
+        raise ConfigError(f"{config.path}: [sets.{s.name}]: clip = {str(s.clip)!r} holds no "
+                          "polygon")
+    return shapely.union_all(polygons)
+
+
+def _linear(geom):
+    """The line parts of a geometry as one (Multi)LineString, None when it has none."""
+    parts = [p for p in shapely.get_parts(shapely.line_merge(geom) if geom.geom_type ==
+                                          "MultiLineString" else geom)
+             if p.geom_type in ("LineString", "LinearRing") and p.length > 0]
+    if not parts:
+        return None
+    return parts[0] if len(parts) == 1 else shapely.multilinestrings(parts)
+
+
+def _check_disjoint(config, fc, roles, members, origin_of, lines, ids):
+    """Eq. 11 on pieces: no two sets of a field share a stretch of a coastline."""
+    names = list(roles.items())
+    for a in range(len(names)):
+        for b in range(a + 1, len(names)):
+            (ra, na), (rb, nb) = names[a], names[b]
+            pa, pb = members[na], members[nb]
+            for o in np.intersect1d(origin_of[pa], origin_of[pb]):
+                ga = shapely.union_all([lines[k] for k in pa[origin_of[pa] == o]])
+                gb = shapely.union_all([lines[k] for k in pb[origin_of[pb] == o]])
+                if shapely.length(shapely.intersection(ga, gb)) > 0:
+                    raise ConfigError(
+                        f"{config.path}: field {fc.name!r}: the {ra} set {na!r} and the {rb} "
+                        f"set {nb!r} share a stretch of coastline {ids[o]!r}; the sets must be "
+                        "disjoint (Eq. 11): make their clips not overlap")
+
+
+def nested_inputs(inputs: Inputs, parent: Grid, box: Box, only=None) -> Inputs:
     """The inputs of a nested refinement window: the cells ``box`` of ``parent`` (a grid of
     ``inputs`` or of a window of it), each cut into 2 x 2 cells of half the size.
 
     The coastlines and sets are those of ``inputs``: they were read within the reach of the
     whole grid, and a window lies inside the grid, so every source that can decide a value in
-    it is there. Each field gets its own window of the finer grid and its own source-bounded
-    halo (:func:`plan_windows`), so the window's fields are those a uniform build at the finer
-    resolution would give on the same cells.
+    it is there. Each field (of those named in ``only``; None: all) gets its own window of the
+    finer grid and its own source-bounded halo (:func:`plan_windows`), so the window's fields
+    are those a uniform build at the finer resolution would give on the same cells.
 
     Raises GridError when the largest array a field of the window is computed on does not fit
     in the available memory.
@@ -144,8 +284,8 @@ def nested_inputs(inputs: Inputs, parent: Grid, box: Box) -> Inputs:
     reach = inputs.halo * inputs.grid.resolution  # what the base grid's halo covers
     halo = math.ceil(reach / grid.resolution) if reach > 0 else 0
     nested = Inputs(inputs.config, grid, grid.padded(halo), halo, inputs.coastlines,
-                    inputs.sets, inputs.skipped)
-    nested.windows, nested.all_array = plan_windows(nested)
+                    inputs.sets, inputs.skipped, pieces=inputs.pieces)
+    nested.windows, nested.all_array = plan_windows(nested, only=only)
     largest = max([w.array.size for w in nested.windows.values()] + [nested.all_array.size])
     check_memory(largest, BYTES_PER_CELL,
                  f"nested window {grid.ny} x {grid.nx} at {grid.resolution:g}: the largest "
@@ -153,7 +293,7 @@ def nested_inputs(inputs: Inputs, parent: Grid, box: Box) -> Inputs:
     return nested
 
 
-def plan_windows(inputs: Inputs, full_halo: bool = False) -> tuple[dict, Box]:
+def plan_windows(inputs: Inputs, full_halo: bool = False, only=None) -> tuple[dict, Box]:
     """The :class:`FieldWindow` of every field and where the distance to all coastlines is
     needed.
 
@@ -172,6 +312,7 @@ def plan_windows(inputs: Inputs, full_halo: bool = False) -> tuple[dict, Box]:
 
     Returns ``(windows, all_array)``: field name -> FieldWindow, and a Box (empty when no field
     reads the distance to all coastlines). Boxes are in the output grid's cell indices.
+    ``only``: the names of the fields to plan (None: all); the others get no window.
     """
     grid, config = inputs.grid, inputs.config
     h = inputs.halo
@@ -179,13 +320,16 @@ def plan_windows(inputs: Inputs, full_halo: bool = False) -> tuple[dict, Box]:
     windows, all_array = {}, EMPTY
     coast = inputs.coastlines
     if coast is not None and len(coast):
-        boxes = padded.clip(grid.boxes_of(shapely.bounds(coast.lines)))
+        boxes = padded.clip(grid.boxes_of(shapely.bounds(inputs.source_lines)))
         everything = np.arange(len(coast))
         if not full_halo:
-            pieces, piece_of = _pieces(coast.lines)
+            pieces, piece_of = _pieces(inputs.source_lines)
     k_max = _scale_max(grid)
     for fc in config.fields:
         c = criteria.of(fc)
+        if only is not None and fc.name not in only:
+            windows[fc.name] = FieldWindow(EMPTY, EMPTY)
+            continue
         if c.needs != "coastlines":
             windows[fc.name] = FieldWindow(grid.box, grid.box)
             continue
@@ -195,7 +339,7 @@ def plan_windows(inputs: Inputs, full_halo: bool = False) -> tuple[dict, Box]:
                 all_array = padded
             continue
         cells = math.ceil(c.reach(fc) * k_max / grid.resolution) + 1
-        members = [inputs.sets[s] for s in c.sets(fc).values()] or [everything]
+        members = [inputs.members[s] for s in c.sets(fc).values()] or [everything]
         near = [Box.bounding(boxes[m]).grown(cells) for m in members]
         box = c.box(fc, near) & grid.box
         if box.empty:
@@ -313,9 +457,12 @@ def _resolve_set(config, coast, s) -> np.ndarray:
             missing = exc.args[0]
             raise ConfigError(f"{where}: ids not in {coast.source}: {missing[:10]}"
                               f"{' ...' if len(missing) > 10 else ''}") from None
-    found = coast.within(s.within)
+    box = s.within if s.within is not None else (s.clip if not isinstance(s.clip, Path)
+                                                 else None)
+    found = coast.within(box) if box is not None else np.arange(len(coast))
     if not found.size:
-        raise ConfigError(f"{where}: no coastline intersects within = {list(s.within)}")
+        raise ConfigError(f"{where}: no coastline intersects "
+                          f"{'within' if s.within is not None else 'clip'} = {list(box)}")
     return found
 
 

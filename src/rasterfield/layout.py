@@ -42,6 +42,11 @@ def window_tif(level: int, index: int) -> str:
     return f"{WINDOWS_DIR}/level{level}_{index}.tif"
 
 
+def window_criterion_tif(level: int, index: int, name: str) -> str:
+    """A width field's criterion in a nested refinement window."""
+    return f"{WINDOWS_DIR}/level{level}_{index}/{name}.tif"
+
+
 def build_files(config, plot: bool = True) -> list[str]:
     """Every file a build of ``config`` writes, but for the nested windows' (:func:`window_tif`),
     whose number only the build knows."""

@@ -24,8 +24,10 @@ the nearest *different* coastline of a group). Two counts are reported for each:
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import shapely
@@ -36,6 +38,7 @@ from rasterfield import criteria
 from rasterfield.config import Config
 from rasterfield.geometry import SeaGeometry
 from rasterfield.grid import Grid, bilinear
+from rasterfield.nesting import composite, read_levels
 from rasterfield.timing import format_timings
 
 SECTIONS_PER_FIELD = 8
@@ -146,8 +149,12 @@ def size_conformity(xy: np.ndarray, edges: np.ndarray, size: np.ndarray, grid: G
 
 def elements_across(config: Config, inputs, read_criterion, geometry: SeaGeometry, mesh: Mesh,
                     edges: np.ndarray, size: np.ndarray, grid: Grid,
-                    per_field: int = SECTIONS_PER_FIELD) -> list[dict]:
+                    per_field: int = SECTIONS_PER_FIELD, folder=None) -> list[dict]:
     """Elements across the narrowest cross-sections of every width field (strait, group).
+
+    ``folder``: the build's folder; when its build nested, the sections are found on the finest
+    level at every place (:func:`rasterfield.nesting.finest_cells`) and ``design`` reads the
+    nested size field (:func:`rasterfield.nesting.composite`), as gmsh did.
 
     ``read_criterion(name) -> (criterion grid, Grid)`` reads a field's criterion (one at a
     time, to keep memory low). Returns one dict per field: ``name``, ``criterion``, ``n``, ``sections`` (each with ``x``,
@@ -163,17 +170,28 @@ def elements_across(config: Config, inputs, read_criterion, geometry: SeaGeometr
     shapely.prepare(sea)
     graph = _graph(mesh, edges)
     ids = np.array(inputs.coastlines.ids, dtype=object)
+    build, sizes = {}, [(size, grid)]
+    if folder is not None:
+        from rasterfield import layout
+
+        try:
+            build = json.loads((Path(folder) / layout.BUILD_JSON).read_text())
+        except (OSError, ValueError):
+            build = {}
+        sizes += read_levels(folder, build)
     for fc in fields:
         crit, cgrid = read_criterion(fc.name)
+        windows = read_levels(folder, build, fc.name) if len(sizes) > 1 else []
         sections = []
-        for p, s, p_ids, s_ids in narrowest_sections(crit, cgrid, fc, inputs, sea, per_field):
+        for p, s, p_ids, s_ids in narrowest_sections(crit, cgrid, fc, inputs, sea, per_field,
+                                                     windows=windows):
             mid = (p + s) / 2
             width = float(np.hypot(*(s - p)))
+            p_nodes, s_nodes = _shore_nodes(mesh, geometry, inputs, ids, p_ids, s_ids)
             sections.append({
                 "x": float(mid[0]), "y": float(mid[1]), "width": width,
-                "design": width / float(bilinear(size, grid, mid[0], mid[1])),
-                "layers": _layers(graph, mesh.xy, _coast_nodes(mesh, geometry, ids[p_ids]),
-                                  _coast_nodes(mesh, geometry, ids[s_ids]), p, s),
+                "design": width / float(composite(sizes, mid[0], mid[1])),
+                "layers": _layers(graph, mesh.xy, p_nodes, s_nodes, p, s),
                 "edges_crossed": _edges_crossed(mesh.xy, edges, p, s)})
         entry = {"name": fc.name, "criterion": fc.criterion, "n": fc.n, "sections": sections}
         for key in ("layers", "edges_crossed", "design"):
@@ -183,27 +201,39 @@ def elements_across(config: Config, inputs, read_criterion, geometry: SeaGeometr
     return out
 
 def narrowest_sections(crit: np.ndarray, grid: Grid, fc, inputs, sea, most: int,
-                       candidates: int = 20000) -> list[tuple]:
+                       candidates: int = 20000, windows=()) -> list[tuple]:
     """Up to ``most`` cross-sections ``(p, s, p_coastlines, s_coastlines)``, narrowest first:
     the port and starboard points and the indices (into the coastlines) of each side.
 
     The cells of smallest criterion inside the field (f < f_max) and in the sea are taken in
     order, each at least two widths from those already taken; the section is the segment between
     the nearest points of the field's two coastlines to the cell. Sections that leave the sea
-    (the two nearest points on either side of an island) are skipped.
+    (the two nearest points on either side of an island) are skipped. ``windows``: the field's
+    criterion in nested refinement windows, ``(crit, grid, parent)`` as
+    :func:`rasterfield.nesting.read_levels` gives them; each cell is then taken from the
+    finest level that holds it.
     """
-    inside = np.flatnonzero(crit.ravel() < fc.f_max * (1 - 1e-6))
-    if not inside.size:
+    from rasterfield.nesting import finest_cells
+
+    levels = [(crit, grid, None), *windows]
+    xs, ys, fs = [], [], []
+    for (c, g, _), own in zip(levels, finest_cells(levels)):
+        inside = np.flatnonzero(own.ravel() & (c.ravel() < fc.f_max * (1 - 1e-6)))
+        values = c.ravel()[inside]
+        if values.size > candidates:
+            smallest = np.argpartition(values, candidates)[:candidates]
+            inside, values = inside[smallest], values[smallest]
+        row, col = np.divmod(inside, g.nx)
+        xs.append(g.x[col])
+        ys.append(g.y[row])
+        fs.append(values)
+    x, y, f = (np.concatenate(a) for a in (xs, ys, fs))
+    if not f.size:
         return []
-    values = crit.ravel()[inside]
-    if values.size > candidates:
-        smallest = np.argpartition(values, candidates)[:candidates]
-        inside, values = inside[smallest], values[smallest]
-    order = inside[np.argsort(values, kind="stable")]
-    row, col = np.divmod(order, grid.nx)
-    x, y = grid.x[col], grid.y[row]
+    order = np.argsort(f, kind="stable")
+    x, y, f = x[order], y[order], f[order]
     wet = shapely.contains_xy(sea, x, y)
-    x, y, f = x[wet], y[wet], crit.ravel()[order][wet]
+    x, y, f = x[wet], y[wet], f[wet]
     kind = criteria.of(fc)
     free = np.ones(len(x), bool)
     out = []
@@ -211,7 +241,7 @@ def narrowest_sections(crit: np.ndarray, grid: Grid, fc, inputs, sea, most: int,
         k = int(np.argmax(free))
         point = shapely.Point(x[k], y[k])
         free &= np.hypot(x - x[k], y - y[k]) > 2 * kind.width(fc, f[k])
-        sides, members = kind.sides(fc, inputs.coastlines, inputs.sets, point)
+        sides, members = kind.sides(fc, _source(inputs), inputs.members, point)
         p, s = (np.array(shapely.shortest_line(point, side).coords[1]) for side in sides)
         if np.array_equal(p, s):  # the two coastlines touch: no width to cross
             continue
@@ -220,6 +250,39 @@ def narrowest_sections(crit: np.ndarray, grid: Grid, fc, inputs, sea, most: int,
         if shapely.contains_xy(sea, along[:, 0], along[:, 1]).all():
             out.append((p, s, *members))
     return out
+
+def _source(inputs):
+    """The coastlines the fields were computed from: with clipped sets, their pieces too
+    (:class:`rasterfield.inputs.Pieces`)."""
+    if inputs.pieces is None:
+        return inputs.coastlines
+    from rasterfield.coastlines import Coastlines
+
+    pieces = inputs.pieces
+    return Coastlines(pieces.ids, pieces.lines, np.full(len(pieces.lines), None, dtype=object))
+
+
+def _shore_nodes(mesh: Mesh, geometry: SeaGeometry, inputs, ids, p_ids, s_ids):
+    """The mesh nodes on the port and on the starboard shore of a section (positions ``p_ids``,
+    ``s_ids`` into the fields' source lines). Pieces of clipped sets are nodes of the
+    coastline they are cut from; a node of a coastline both shores are cut from goes to the
+    shore whose piece is nearer."""
+    pieces = inputs.pieces
+    if pieces is None:
+        return (_coast_nodes(mesh, geometry, ids[p_ids]),
+                _coast_nodes(mesh, geometry, ids[s_ids]))
+    whole = np.array(inputs.coastlines.ids, dtype=object)
+    p_nodes = _coast_nodes(mesh, geometry, whole[pieces.origin[p_ids]])
+    s_nodes = _coast_nodes(mesh, geometry, whole[pieces.origin[s_ids]])
+    shared = np.intersect1d(p_nodes, s_nodes)
+    if shared.size:
+        at = shapely.points(mesh.xy[shared])
+        to_p = shapely.distance(at, shapely.union_all(pieces.lines[p_ids]))
+        to_s = shapely.distance(at, shapely.union_all(pieces.lines[s_ids]))
+        p_nodes = np.setdiff1d(p_nodes, shared[to_p > to_s])
+        s_nodes = np.setdiff1d(s_nodes, shared[to_s >= to_p])
+    return p_nodes, s_nodes
+
 
 def _graph(mesh: Mesh, edges: np.ndarray) -> sparse.csr_matrix:
     n = len(mesh.xy)

@@ -26,10 +26,12 @@ levels (a window's sizes can step down from the base sizes at the window's edge)
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from dataclasses import dataclass
 
 import numpy as np
 
+from rasterfield import layout
 from rasterfield.config import DEFAULT_FINEST_DIVISOR
 from rasterfield.grid import Box, Grid
 from rasterfield.timing import Timings
@@ -42,6 +44,8 @@ SIZE_CELLS = 2.0
 """Any other field's size is under-resolved below this many cells."""
 MARGIN = 4
 """Cells of the parent level added around the under-resolved cells of a window."""
+ACTIVE_BLOCK = 8
+"""Cells a side of the blocks in which a field's activity is remembered (:func:`active_blocks`)."""
 
 
 @dataclass
@@ -51,8 +55,10 @@ class Window:
     ``level`` (1 for the first nesting), ``grid`` (its cells, half the parent's size),
     ``size`` (the window's size grid, grid CRS units, as the base grid's), ``parent`` (index of
     the parent window in the list :func:`refine` returns, None for the base grid), ``box``
-    (its cells in the parent's grid), ``fields`` (summaries of its fields), ``work_cells``
-    (cells its transforms ran on) and ``largest`` (its largest such array).
+    (its cells in the parent's grid), ``fields`` (summaries of its fields), ``criteria``
+    (name -> criterion grid of each width field, true lengths, for the mesh report's narrowest
+    sections), ``work_cells`` (cells its transforms ran on) and ``largest`` (its largest such
+    array).
     """
 
     level: int
@@ -61,6 +67,7 @@ class Window:
     parent: int | None
     box: Box
     fields: list
+    criteria: dict
     work_cells: int
     largest: int
 
@@ -88,6 +95,26 @@ def under_resolved(result, h: float) -> np.ndarray:
     return active & (result.size < np.float32(SIZE_CELLS * h))
 
 
+def active_blocks(result, block: int = ACTIVE_BLOCK) -> np.ndarray:
+    """Where a field (:class:`rasterfield.pipeline.FieldResult`) is not saturated (f < f_max),
+    per block of ``block`` x ``block`` cells (bool, the grid's shape divided by ``block``,
+    rounded up): what :func:`refine` reads to leave out of a window the fields saturated all
+    over it, without keeping every field's grid."""
+    f = result.criterion
+    ny, nx = f.shape
+    by, bx = -(-ny // block), -(-nx // block)
+    out = np.zeros((by, bx), bool)
+    rows, cols = np.nonzero(f < np.float32(result.config.f_max))
+    out[rows // block, cols // block] = True
+    return out
+
+
+def _active_in(active: np.ndarray, box: Box, block: int = ACTIVE_BLOCK) -> bool:
+    """Whether any block of ``active`` (:func:`active_blocks`) meets the cells of ``box``."""
+    return bool(active[box.row0 // block:-(-box.row1 // block),
+                       box.col0 // block:-(-box.col1 // block)].any())
+
+
 def refine_boxes(flag: np.ndarray, margin: int = MARGIN) -> list[Box]:
     """Disjoint rectangles holding every flagged cell with ``margin`` cells around it, clipped to
     the grid: 8-connected clusters of flagged cells, each boxed and grown, boxes that overlap
@@ -113,19 +140,22 @@ def refine_boxes(flag: np.ndarray, margin: int = MARGIN) -> list[Box]:
         margin = 0  # grown once; later rounds only merge
 
 
-def refine(inputs, flag: np.ndarray, timings, finest: float) -> list[Window]:
+def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float) -> list[Window]:
     """Nested refinement windows below the base grid of ``inputs`` whose cells ``flag`` (bool,
     the grid's shape) are under-resolved, recursively, none finer than ``finest`` (CRS units).
+    ``active``: per field, where it is not saturated on the base grid (:func:`active_blocks`);
+    a window computes only the fields active in it, the others saturate (size_max) there.
 
     Returns the windows, every parent before its children.
     """
+    from rasterfield import criteria
     from rasterfield.inputs import nested_inputs
     from rasterfield.pipeline import level_size
 
     windows: list[Window] = []
-    todo = [(0, inputs.grid, flag, None)]
+    todo = [(0, inputs.grid, flag, None, active)]
     while todo:
-        level, grid, flag, parent = todo.pop(0)
+        level, grid, flag, parent, active = todo.pop(0)
         # the next level's cells would be finer than ``finest``: stop (rounding aside)
         if grid.resolution / 2 < finest * (1 - 1e-9):
             if flag.any():
@@ -133,18 +163,28 @@ def refine(inputs, flag: np.ndarray, timings, finest: float) -> list[Window]:
                          "stops the nesting", level, grid.resolution, int(flag.sum()), finest)
             continue
         for box in refine_boxes(flag):
+            # a field saturated all over the window at this level is left out of it (the
+            # window's arrays would otherwise reach as far as its reach, for nothing)
+            only = [name for name, a in active.items() if _active_in(a, box)]
             with timings.stage(f"nested level {level + 1}"):
-                sub = nested_inputs(inputs, grid, box)
+                sub = nested_inputs(inputs, grid, box, only)
                 floor = inputs.config.size.floor or sub.grid.resolution / 10
+                widths = {}
+
+                def keep_width(result, widths=widths):
+                    if criteria.of(result.config).is_width:
+                        widths[result.config.name] = result.criterion
+
                 # own timings: the stages of a window are not those of the base grid
-                done = level_size(sub, Timings(), floor)
+                done = level_size(sub, Timings(), floor, sink=keep_width, only=only)
             cells = sum(done.field_cells.values()) + done.work.all_cells
             largest = max([*done.field_cells.values(), done.work.all_cells])
             windows.append(Window(level + 1, sub.grid, done.size, parent, box, done.fields,
-                                  cells, largest))
+                                  widths, cells, largest))
             log.info("nested level %d: window %d x %d cells of %g at %s", level + 1,
                      sub.grid.ny, sub.grid.nx, sub.grid.resolution, list(sub.grid.bounds))
-            todo.append((level + 1, sub.grid, done.under_resolved, len(windows) - 1))
+            todo.append((level + 1, sub.grid, done.under_resolved, len(windows) - 1,
+                         done.active))
     return windows
 
 
@@ -158,20 +198,43 @@ def children(windows: list[Window], parent: int | None) -> list[Window]:
     return [w for w in windows if w.parent == parent]
 
 
-def composite(base: np.ndarray, grid: Grid, windows: list[Window], x, y) -> np.ndarray:
-    """The nested size field at points (``x``, ``y``, CRS units): bilinear in the finest level
-    holding each point (a window holds the points of its bounds), as gmsh's PostView reads
-    ``size.pos``. float64, the shape of ``x``."""
+def composite(levels: list, x, y) -> np.ndarray:
+    """A nested field at points (``x``, ``y``, CRS units): bilinear in the finest level holding
+    each point (a window holds the points of its bounds), as gmsh's PostView reads ``size.pos``.
+
+    ``levels``: ``(values, grid)`` of the base grid first, then every window, each after its
+    parent (as :func:`refine` and :func:`read_levels` give them). float64, the shape of ``x``.
+    """
     from rasterfield.grid import bilinear
 
     x = np.asarray(x, float)
     y = np.asarray(y, float)
-    out = bilinear(base, grid, x, y)
-    for w in windows:  # parents come first, so finer levels overwrite coarser ones
-        xmin, ymin, xmax, ymax = w.grid.bounds
+    values, grid = levels[0][:2]
+    out = bilinear(values, grid, x, y)
+    for values, grid, *_ in levels[1:]:  # parents first: finer levels overwrite coarser ones
+        xmin, ymin, xmax, ymax = grid.bounds
         inside = (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
         if inside.any():
-            out[inside] = bilinear(w.size, w.grid, x[inside], y[inside])
+            out[inside] = bilinear(values, grid, x[inside], y[inside])
+    return out
+
+
+def finest_cells(levels: list) -> list:
+    """For each level of ``levels`` (``(values, grid, parent)``, the base first with parent
+    None, then the windows, ``parent`` an index among the windows), the bool mask of its cells
+    that no finer level covers: where that level is the finest."""
+    out = []
+    for k, (values, grid, _) in enumerate(levels):
+        own = np.ones(values.shape, bool)
+        me = None if k == 0 else k - 1
+        for child_values, child, parent in levels[1:]:
+            if parent != me:
+                continue
+            xmin, ymin, xmax, ymax = child.bounds
+            cols = (grid.x > xmin) & (grid.x < xmax)
+            rows = (grid.y > ymin) & (grid.y < ymax)
+            own[np.ix_(rows, cols)] = False
+        out.append(own)
     return out
 
 
@@ -183,7 +246,25 @@ def report(windows: list[Window], finest: float) -> dict:
             "windows": [{"level": w.level, "bounds": list(w.grid.bounds),
                          "resolution": w.grid.resolution, "shape": list(w.grid.shape),
                          "parent": w.parent, "work_cells": w.work_cells,
-                         "size_min": float(w.size.min())} for w in windows]}
+                         "size_min": float(w.size.min()),
+                         "size": layout.window_tif(w.level, k),
+                         "criteria": {name: layout.window_criterion_tif(w.level, k, name)
+                                      for name in w.criteria}}
+                        for k, w in enumerate(windows)]}
+
+
+def read_levels(folder, report: dict, name: str | None = None) -> list:
+    """The nested windows of a build in ``folder`` (its ``build.json`` report): for each
+    window, coarsest first, ``(values, grid, parent)``, ``values`` its size grid (``name``
+    None) or the criterion of width field ``name``."""
+    from rasterfield.io.geotiff import read_geotiff
+
+    out = []
+    for w in report.get("nesting", {}).get("windows", []):
+        values, grid = read_geotiff(Path(folder) / (w["size"] if name is None
+                                                     else w["criteria"][name]))
+        out.append((values, grid, w["parent"]))
+    return out
 
 
 def cells_per_level(windows: list[Window]) -> dict:

@@ -49,7 +49,7 @@ class Work:
 
             h, grid = self.inputs.halo, self.out
             with self._timings.stage("source cells"):
-                self._sources = Sources(self.inputs.coastlines.lines, grid,
+                self._sources = Sources(self.inputs.source_lines, grid,
                                         Box(-h, grid.ny + h, -h, grid.nx + h))
         return self._sources
 
@@ -105,13 +105,13 @@ class FieldWork:
     def lines(self, set_name: str | None = None) -> np.ndarray:
         """The coastlines of a set (all of them for None), shapely lines in the grid CRS."""
         inputs = self._work.inputs
-        coast = inputs.coastlines
-        return coast.lines if set_name is None else coast.lines[inputs.sets[set_name]]
+        lines = inputs.coastlines.lines
+        return lines if set_name is None else inputs.source_lines[inputs.members[set_name]]
 
     def mask(self, set_name: str | None = None) -> np.ndarray:
         """Source cells of a set (all coastlines for None) on the window's grid (bool): the
         cells the coastlines touch (:mod:`rasterfield._burn`), the same in every window."""
-        members = None if set_name is None else self._work.inputs.sets[set_name]
+        members = None if set_name is None else self._work.inputs.members[set_name]
         self._rasterised = True
         return self._work.sources().mask(self.window.array, members)
 
@@ -120,7 +120,8 @@ class FieldWork:
         :func:`rasterfield.rasterize.label_raster` gives it: ``(labels, shared_index,
         shared_label)``, coastline k of the set labelled k + 1."""
         self._rasterised = True
-        return self._work.sources().labels(self.window.array, self._work.inputs.sets[set_name])
+        return self._work.sources().labels(self.window.array,
+                                           self._work.inputs.members[set_name])
 
     def distance(self, set_name: str | None = None) -> np.ndarray:
         """Distance (float32, true lengths) on the window's grid to the coastlines of a set, or
@@ -168,8 +169,10 @@ class FieldResult:
     seconds: float = 0.0
 
 
-def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | None = None):
-    """Compute the fields one after the other, yielding a :class:`FieldResult` for each.
+def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | None = None,
+                only=None):
+    """Compute the fields one after the other (those named in ``only``, all for None),
+    yielding a :class:`FieldResult` for each.
 
     Each field is computed on its window (:func:`rasterfield.inputs.plan_windows`) and is
     f_max elsewhere. Only one field's grids are alive at a time (plus the distance to all
@@ -179,6 +182,8 @@ def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | Non
     timings = timings or Timings()
     work = work or Work(inputs, timings)
     for fc in inputs.config.fields:
+        if only is not None and fc.name not in only:
+            continue
         t0 = time.perf_counter()
         with timings.stage(f"field {fc.name!r} ({fc.criterion})"):
             window = work.window(fc)
@@ -232,7 +237,8 @@ def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
     floor = floor_of(config, inputs.grid)
     level = level_size(inputs, timings, floor, sink=sink, keep_fields=keep_fields)
     finest = nesting.finest_of(config, inputs.grid)
-    windows = nesting.refine(inputs, level.under_resolved, timings, finest) if nest else []
+    windows = (nesting.refine(inputs, level.under_resolved, level.active, timings, finest)
+               if nest else [])
     work_cells = _work_cells(level.field_cells, level.work)
     if windows:
         nested = sum(w.work_cells for w in windows)
@@ -255,14 +261,17 @@ class LevelSize:
     field_cells: dict
     work: Work
     under_resolved: np.ndarray
+    active: dict
 
 
 def level_size(inputs: Inputs, timings: Timings, floor: float, sink=None,
-               keep_fields: bool = False) -> LevelSize:
-    """The minimum over all fields of their ramped sizes on ``inputs.grid``, floored at
+               keep_fields: bool = False, only=None) -> LevelSize:
+    """The minimum over the fields of their ramped sizes on ``inputs.grid``, floored at
     ``floor`` (true length) and graded by ``[size] gradation`` on that grid alone, in grid CRS
-    units; see :func:`size_grid`."""
-    from rasterfield.nesting import under_resolved
+    units; see :func:`size_grid`. ``only``: the names of the fields to compute (None: all);
+    the others are taken as saturated (size_max) here. ``LevelSize.active`` holds, per field,
+    where it is not saturated (:func:`rasterfield.nesting.active_blocks`)."""
+    from rasterfield.nesting import active_blocks, under_resolved
 
     config = inputs.config
     grid = inputs.grid
@@ -271,19 +280,24 @@ def level_size(inputs: Inputs, timings: Timings, floor: float, sink=None,
     summaries = []
     work = Work(inputs, timings)
     field_cells = {}
-    for result in iter_fields(inputs, timings, work):
+    active = {}
+    for result in iter_fields(inputs, timings, work, only):
         field_cells[result.config.name] = result.info["work_cells"]
         np.minimum(size, result.size, out=size)
         flag |= under_resolved(result, grid.resolution)
+        active[result.config.name] = active_blocks(result)
         summaries.append(result if keep_fields else _summary(result))
         if sink is not None:
             sink(result)
         del result
+    for fc in config.fields:
+        if fc.name not in active:  # not computed: saturated here
+            np.minimum(size, np.float32(fc.size_max), out=size)
     final_size(size, floor, grid)
     if config.size.gradation:
         with timings.stage("gradation"):
             gradation(size, grid.resolution, config.size.gradation)
-    return LevelSize(size, summaries, field_cells, work, flag)
+    return LevelSize(size, summaries, field_cells, work, flag, active)
 
 
 def _work_cells(field_cells: dict, work: Work) -> dict:
@@ -372,6 +386,10 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         window_files.append(layout.window_tif(w.level, k))
         with timings.stage("write nested windows"):
             write_geotiff(folder / window_files[-1], w.size, w.grid, f"size (level {w.level})")
+            for name, crit in w.criteria.items():
+                window_files.append(layout.window_criterion_tif(w.level, k, name))
+                write_geotiff(folder / window_files[-1], crit, w.grid,
+                              f"criterion of {name} (level {w.level})")
     with timings.stage("write size.pos"):
         if windows:
             from rasterfield.io.pos import write_nested_pos
@@ -401,8 +419,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
                        "invalid_polygons": inputs.coastlines.invalid if inputs.coastlines else 0,
                        "skipped": inputs.skipped,
                        "sets": {k: int(v.size) for k, v in inputs.sets.items()}},
-        "nesting": {**nesting.report(windows, result.finest),
-                    "files": window_files},
+        "nesting": nesting.report(windows, result.finest),
         "pos": pos,
         "timings_s": timings.stages,
         "peak_memory_after_stage_bytes": timings.peaks,

@@ -69,12 +69,15 @@ class Criterion:
     is_width : bool
         f = w / n with the cut-off of Sec. 3.5 (Eq. 19: w_max = n f_max); the mesh report counts
         elements across its narrowest sections.
+    whole_coastlines : bool
+        Its sets must hold whole coastlines: a clipped set (``[sets.X] clip``) is refused.
     """
 
     name: ClassVar[str] = ""
     keys: ClassVar[dict[str, Key]] = {}
     needs: ClassVar[str] = "coastlines"
     is_width: ClassVar[bool] = False
+    whole_coastlines: ClassVar[bool] = False
 
     def parse(self, table: dict, where: str, sets) -> dict:
         """The criterion's parameters from its ``[[fields]]`` table (keys already known-checked)."""

@@ -21,6 +21,7 @@ def group_width(d1, d2) -> np.ndarray:
 class Group(Criterion):
     name = "group"
     is_width = True
+    whole_coastlines = True  # pieces of one coastline would be "different" coastlines
     keys = {"set": Key("set", required=True, doc="the coastlines of the group"),
             "n": Key("number", required=True, positive=True, doc="elements across")}
 
@@ -50,7 +51,7 @@ class Group(Criterion):
 
     def exact_plan(self, fc, ev):
         group = ev.positions(fc, fc.params["set"])
-        plan = {"near": ev.index(group), "other": ev.index(np.setdiff1d(ev.everything, group))}
+        plan = {"near": ev.index(group), "other": ev.index(ev.complement(fc, group))}
         if ev.reduce:
             plan.update(_colour_trees(ev, group, ev.reach(fc)))
         return plan

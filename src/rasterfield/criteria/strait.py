@@ -91,7 +91,7 @@ class Strait(Criterion):
         port = ev.positions(fc, fc.params["port"])
         starboard = ev.positions(fc, fc.params["starboard"])
         return {"port": ev.index(port), "starboard": ev.index(starboard),
-                "other": ev.index(np.setdiff1d(ev.everything, np.union1d(port, starboard)))}
+                "other": ev.index(ev.complement(fc, np.union1d(port, starboard)))}
 
     def exact(self, fc, ev, plan, p):
         reach = ev.reach(fc)
