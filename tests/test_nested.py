@@ -1,0 +1,199 @@
+"""Nested refinement windows (issue 11): equal to a uniform fine build inside each window, n
+elements across a channel narrower than a base cell, every level in one .pos view, clear
+errors for bad ``[grid] finest``."""
+
+from __future__ import annotations
+
+import json
+
+import gmsh
+import numpy as np
+import pytest
+import shapely
+from conftest import write_coast, write_config
+from scipy import sparse
+from scipy.sparse import csgraph
+
+from rasterfield import layout
+from rasterfield.config import ConfigError, load_config
+from rasterfield.mesh_report import MeshError
+from rasterfield.meshing import run_mesh
+from rasterfield.nesting import composite, refine_boxes
+from rasterfield.pipeline import build, size_grid
+
+CRS = "EPSG:32634"
+
+
+def channel_config(tmp_path, gap, resolution, n=6, finest=None, name="c.toml", bounds=None,
+                   extra_fields=()):
+    """Land south of y = 0 and north of y = gap (a bend in the north shore so the channel is
+    not aligned with the grid), a strait field asking for n across (f_min = size_min = 0) and a
+    proximity field."""
+    north = shapely.Polygon([(-20000, gap), (-1500, gap), (0, gap + 0.3 * gap),
+                             (1500, gap), (20000, gap), (20000, gap + 5000),
+                             (-20000, gap + 5000)])
+    write_coast(tmp_path / "coast.gpkg", [shapely.box(-20000, -5000, 20000, 0), north],
+                ["south", "north"])
+    grid = {"crs": CRS, "bounds": bounds or [-4000.0, -1500.0, 4000.0, 1800.0],
+            "resolution": resolution}
+    if finest is not None:
+        grid["finest"] = finest
+    fields = [{"name": "channel", "criterion": "strait", "port": "south", "starboard": "north",
+               "n": n, "f_min": 0.0, "f_max": 600.0, "size_min": 0.0, "size_max": 600.0},
+              {"name": "coast", "criterion": "proximity", "f_min": 0.0, "f_max": 3000.0,
+               "size_min": 150.0, "size_max": 900.0}, *extra_fields]
+    return load_config(write_config(tmp_path / name, grid, {"path": "coast.gpkg", "id": "name"},
+                                    {"south": {"ids": ["south"]}, "north": {"ids": ["north"]}},
+                                    fields))
+
+
+def test_inside_every_window_the_nested_sizes_equal_a_uniform_fine_build(tmp_path):
+    base = channel_config(tmp_path, 90.0, 100.0, finest=25.0)
+    nested = size_grid(base)
+    assert {w.level for w in nested.windows} == {1, 2}
+    xmin, _, _, ymax = nested.grid.bounds
+    for level, h in ((1, 50.0), (2, 25.0)):
+        # the reference: the whole grid at the level's cell size, nesting off
+        uniform = size_grid(channel_config(tmp_path, 90.0, h, finest=h, name=f"u{level}.toml"))
+        assert not uniform.windows
+        for w in (w for w in nested.windows if w.level == level):
+            r0 = round((ymax - w.grid.ymax) / h)
+            c0 = round((w.grid.xmin - xmin) / h)
+            ref = uniform.size[r0:r0 + w.grid.ny, c0:c0 + w.grid.nx]
+            # the whole window: its halos are exact, so there is no edge effect to stay away from
+            np.testing.assert_allclose(w.size, ref, rtol=2e-7, atol=0)
+
+
+def test_a_channel_a_third_of_a_base_cell_wide_gets_n_elements_across(tmp_path):
+    gap, n = 100.0, 6
+    cfg = channel_config(tmp_path, gap, 3 * gap, n=n)
+    report = run_mesh(cfg, tmp_path / "out")
+    build_report = json.loads((tmp_path / "out" / layout.BUILD_JSON).read_text())
+    assert build_report["nesting"]["levels"] >= 3
+    across = report["elements_across"][0]
+    # the narrowest sections come from the finest level: the true gap, not a cell multiple
+    assert min(s["width"] for s in across["sections"]) == pytest.approx(gap, rel=1e-6)
+    assert across["layers"]["min"] >= n
+    # independent count: fewest mesh edges from the south to the north shore, read back from
+    # mesh.msh, along the straight stretch of the channel (|x| > 2000)
+    gmsh.initialize(readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(tmp_path / "out" / layout.MESH_MSH))
+        tags, coords, _ = gmsh.model.mesh.getNodes()
+        _, tri = gmsh.model.mesh.getElementsByType(2)
+    finally:
+        gmsh.finalize()
+    lookup = np.zeros(int(tags.max()) + 1, np.int64)
+    lookup[tags.astype(np.int64)] = np.arange(len(tags))
+    xy = coords.reshape(-1, 3)[:, :2]
+    tri = lookup[tri.astype(np.int64)].reshape(-1, 3)
+    e = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]),
+                          axis=1), axis=0)
+    straight = (np.abs(xy[:, 0]) > 2000) & (np.abs(xy[:, 0]) < 3500)
+    keep = straight[e[:, 0]] & straight[e[:, 1]]
+    graph = sparse.coo_matrix((np.ones(keep.sum()), e[keep].T), shape=(len(xy),) * 2)
+    south = np.flatnonzero(straight & (np.abs(xy[:, 1]) < 1e-6))
+    north = np.flatnonzero(straight & (np.abs(xy[:, 1] - gap) < 1e-6))
+    hops = csgraph.dijkstra(graph, directed=False, unweighted=True, indices=south,
+                            min_only=True)
+    assert hops[north].min() >= n
+
+
+def test_without_nesting_the_same_channel_gets_fewer_than_n(tmp_path):
+    gap, n = 100.0, 6
+    cfg = channel_config(tmp_path, gap, 3 * gap, n=n, finest=3 * gap)
+    report = run_mesh(cfg, tmp_path / "out")
+    assert json.loads((tmp_path / "out" / layout.BUILD_JSON).read_text())["nesting"][
+        "levels"] == 0
+    layers = report["elements_across"][0]["layers"]
+    # the base grid's floor (a tenth of 300 m) and its width error leave the channel short
+    assert layers is None or layers["min"] < n
+
+
+def test_size_pos_holds_every_level_as_gmsh_reads_it(tmp_path):
+    cfg = channel_config(tmp_path, 90.0, 100.0, finest=25.0)
+    report = build(cfg, tmp_path / "out", pos_tolerance=0.01, plot=False)
+    result = size_grid(cfg)
+    levels = [(result.size, result.grid)] + [(w.size, w.grid) for w in result.windows]
+    rng = np.random.default_rng(3)
+    xmin, ymin, xmax, ymax = result.grid.bounds
+    # points all over, and many inside the windows
+    pts = [rng.uniform([xmin, ymin], [xmax, ymax], (400, 2))]
+    for w in result.windows:
+        b = w.grid.bounds
+        pts.append(rng.uniform(b[:2], b[2:], (100, 2)))
+    pts = np.concatenate(pts)
+    expected = composite(levels, pts[:, 0], pts[:, 1])
+    gmsh.initialize(readConfigFiles=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.merge(str(tmp_path / "out" / layout.SIZE_POS))
+        tag = gmsh.view.getTags()[-1]
+        got = np.array([gmsh.view.probe(tag, x, y, 0.0)[0][0] for x, y in pts])
+    finally:
+        gmsh.finalize()
+    assert report["pos"]["levels"][0]["cells"] < result.grid.size
+    np.testing.assert_allclose(got, expected, rtol=0.0101)
+
+
+def test_build_json_lists_every_window_with_level_bounds_resolution_and_file(tmp_path):
+    cfg = channel_config(tmp_path, 90.0, 100.0, finest=25.0)
+    report = build(cfg, tmp_path / "out", plot=False)
+    nesting = report["nesting"]
+    assert nesting["finest"] == 25.0 and nesting["levels"] == 2
+    from rasterfield.io.geotiff import read_geotiff
+
+    for w in nesting["windows"]:
+        values, grid = read_geotiff(tmp_path / "out" / w["size"])
+        assert grid.resolution == w["resolution"] == 100.0 / 2 ** w["level"]
+        assert list(grid.bounds) == pytest.approx(w["bounds"])
+        assert w["size"] in report["manifest"]
+        # each level floors at a tenth of its own cell size
+        assert values.min() >= np.float32(w["resolution"] / 10)
+
+
+def test_finest_defaults_to_a_32nd_of_the_resolution_and_equal_to_it_turns_nesting_off(
+        tmp_path):
+    on = size_grid(channel_config(tmp_path, 90.0, 100.0))
+    assert on.finest == pytest.approx(100.0 / 32)
+    assert on.windows and max(w.grid.resolution for w in on.windows) <= 50.0
+    off = size_grid(channel_config(tmp_path, 90.0, 100.0, finest=100.0, name="off.toml"))
+    assert not off.windows
+    np.testing.assert_array_equal(on.size, off.size)  # the base level does not change
+
+
+def test_structured_background_is_refused_when_the_build_nested(tmp_path):
+    cfg = channel_config(tmp_path, 90.0, 100.0, finest=50.0)
+    with pytest.raises(MeshError, match="nested .* size.structured"):
+        run_mesh(cfg, tmp_path / "out", background="structured")
+    assert not (tmp_path / "out" / layout.MESH_MSH).exists()
+
+
+@pytest.mark.parametrize("value, match", [
+    (200.0, "finest .*must not exceed resolution"),
+    (0.0, "finest"),
+    (-5.0, "finest"),
+    ('"fine"', "finest"),
+])
+def test_bad_finest_is_a_clear_error_naming_the_key(tmp_path, value, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'[grid]\ncrs = "{CRS}"\nbounds = [0, 0, 1000, 1000]\nresolution = 100\n'
+                    f'finest = {value}\n[[fields]]\nname = "c"\ncriterion = "proximity"\n'
+                    'f_min = 0\nf_max = 10\nsize_min = 1\nsize_max = 2\n'
+                    '[coastlines]\npath = "x.gpkg"\n')
+    with pytest.raises(ConfigError, match=match):
+        load_config(path)
+
+
+def test_refine_boxes_are_disjoint_and_hold_every_flagged_cell_with_its_margin():
+    rng = np.random.default_rng(5)
+    flag = rng.random((120, 90)) > 0.997
+    boxes = refine_boxes(flag, margin=3)
+    cover = np.zeros(flag.shape, int)
+    for b in boxes:
+        cover[b.row0:b.row1, b.col0:b.col1] += 1
+    assert cover.max() == 1  # disjoint
+    rows, cols = np.nonzero(flag)
+    for r, c in zip(rows, cols):  # brute force: the margin around every flagged cell
+        assert (cover[max(0, r - 3):r + 4, max(0, c - 3):c + 4] == 1).all()
