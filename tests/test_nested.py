@@ -197,3 +197,17 @@ def test_refine_boxes_are_disjoint_and_hold_every_flagged_cell_with_its_margin()
     rows, cols = np.nonzero(flag)
     for r, c in zip(rows, cols):  # brute force: the margin around every flagged cell
         assert (cover[max(0, r - 3):r + 4, max(0, c - 3):c + 4] == 1).all()
+
+
+def test_compare_reports_each_level_against_the_exact_field_within_its_bound(tmp_path):
+    from rasterfield.comparison import run_compare
+
+    cfg = channel_config(tmp_path, 90.0, 100.0, finest=25.0)
+    report = run_compare(cfg, tmp_path / "out", points=3000)
+    levels = report["nesting"]
+    assert [e["level"] for e in levels] == [1, 2]
+    for e in levels:
+        assert e["resolution"] == 100.0 / 2 ** e["level"] and e["points"] > 500
+        assert e["within_bound"] and e["criteria"]["channel"]["within_bound"]
+        # in the level's own pixels: the error shrinks with the cell size
+        assert e["size_error_away_from_cutoff"]["max"] <= e["bound_px"] * e["resolution"]

@@ -176,6 +176,7 @@ def run_compare(config, out_dir, points: int | None = None, grid_step: int | Non
         "fields": field_reports,
         "final": _final_report(raster_final, exact["final"], pts, near_any, field_reports, grid,
                                raster.floor, config),
+        "nesting": _nested_report(raster, compared, ef, len(pts), mode, config, seed),
         "seconds": seconds,
         "raster_stages_s": raster.timings.stages,
         "ratio_exact_over_raster": seconds["exact"] / seconds["raster"],
@@ -187,6 +188,81 @@ def run_compare(config, out_dir, points: int | None = None, grid_step: int | Non
                      lattice)
         (stage / layout.COMPARE_JSON).write_text(json.dumps(report, indent=2))
     return report
+
+
+def _nested_report(raster, compared, ef, points: int, mode: str, config, seed: int) -> list:
+    """Raster against exact inside the nested refinement windows, per level: at random points
+    of each level's windows that no finer window holds (``points`` per level at most), the
+    finest level's final size and width criteria (bilinear in the window) against the exact
+    ones with the level's floor, in that level's pixels, with the bounds of the fields at that
+    cell size. Empty without windows; a level whose sizes hold fields or a gradation the exact
+    side leaves out reports only why it is not compared."""
+    out = []
+    windows = raster.windows
+    if not windows:
+        return out
+    rng = np.random.default_rng(seed + 1)
+    margin = CUTOFF_MARGIN_PX["random"]
+    comparable = len(compared) == len(config.fields) and not config.size.gradation
+    for level in sorted({w.level for w in windows}):
+        mine = [k for k, w in enumerate(windows) if w.level == level]
+        h = windows[mine[0]].grid.resolution
+        entry = {"level": level, "resolution": h, "windows": len(mine),
+                 "cells": int(sum(windows[k].grid.size for k in mine))}
+        if not comparable:
+            entry["not_compared"] = ("the windows' sizes hold fields without an exact "
+                                     "counterpart or [size] gradation")
+            out.append(entry)
+            continue
+        area = np.array([windows[k].grid.size for k in mine], float)
+        take = rng.multinomial(points, area / area.sum())
+        pts, values, crits = [], [], {}
+        for k, n_k in zip(mine, take):
+            w = windows[k]
+            g = w.grid
+            p = rng.uniform((g.x[0], g.y[-1]), (g.x[-1], g.y[0]), (int(n_k), 2))
+            for child in windows:  # keep the points where this level is the finest
+                if child.parent == k:
+                    cx0, cy0, cx1, cy1 = child.grid.bounds
+                    p = p[~((p[:, 0] >= cx0) & (p[:, 0] <= cx1) & (p[:, 1] >= cy0)
+                            & (p[:, 1] <= cy1))]
+            pts.append(p)
+            values.append(bilinear(w.size, g, p[:, 0], p[:, 1]))
+            for name, c in w.criteria.items():
+                fc = next(f for f in config.fields if f.name == name)
+                crits.setdefault(name, []).append(
+                    bilinear(np.minimum(c, np.float32(fc.f_max)), g, p[:, 0], p[:, 1]))
+        pts = np.concatenate(pts)
+        if not len(pts):
+            out.append(entry)
+            continue
+        exact = ef.evaluate(pts, keep_parts=True)
+        floor = config.size.floor or h / 10
+        final = np.full(len(pts), np.inf)
+        near = np.zeros(len(pts), bool)
+        bounds = []
+        for fc in ef.fields:
+            np.minimum(final, exact["sizes"][fc.name], out=final)
+            near |= _near_cutoff(fc, exact["parts"][fc.name], margin * h)
+            bounds.append(_bounds_px(fc, mode)["size"])
+        final = np.maximum(final, floor) * ef.scale(pts)
+        raster_final = np.concatenate(values)
+        away = error_stats(raster_final[~near], final[~near], pts[~near], h)
+        bound = None if None in bounds else max(bounds)
+        entry.update({"points": int(len(pts)), "points_near_cutoff": int(near.sum()),
+                      "floor": floor,
+                      "size_error": error_stats(raster_final, final, pts, h),
+                      "size_error_away_from_cutoff": away, "bound_px": bound,
+                      "within_bound": _within(away, bound), "criteria": {}})
+        for name, parts in crits.items():
+            fc = next(f for f in config.fields if f.name == name)
+            r = np.concatenate(parts)
+            stats = error_stats(r[~near], exact["criteria"][name][~near], pts[~near], h)
+            entry["criteria"][name] = {
+                "criterion_error_away_from_cutoff": stats,
+                "within_bound": _within(stats, _bounds_px(fc, mode)["criterion"])}
+        out.append(entry)
+    return out
 
 
 @contextmanager
