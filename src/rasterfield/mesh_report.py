@@ -182,18 +182,26 @@ def elements_across(config: Config, inputs, read_criterion, geometry: SeaGeometr
     for fc in fields:
         crit, cgrid = read_criterion(fc.name)
         windows = read_levels(folder, build, fc.name) if len(sizes) > 1 else []
-        sections = []
-        for p, s, p_ids, s_ids in narrowest_sections(crit, cgrid, fc, inputs, sea, per_field,
-                                                     windows=windows):
+        sections, unmeshed = [], 0
+        # more candidates than kept: a section between islets the geometry dropped (too
+        # small) has no shore in the mesh and is skipped, counted
+        for p, s, p_ids, s_ids in narrowest_sections(crit, cgrid, fc, inputs, sea,
+                                                     4 * per_field, windows=windows):
+            if len(sections) == per_field:
+                break
             mid = (p + s) / 2
             width = float(np.hypot(*(s - p)))
             p_nodes, s_nodes = _shore_nodes(mesh, geometry, inputs, ids, p_ids, s_ids)
+            if not len(p_nodes) or not len(s_nodes):
+                unmeshed += 1
+                continue
             sections.append({
                 "x": float(mid[0]), "y": float(mid[1]), "width": width,
                 "design": width / float(composite(sizes, mid[0], mid[1])),
                 "layers": _layers(graph, mesh.xy, p_nodes, s_nodes, p, s),
                 "edges_crossed": _edges_crossed(mesh.xy, edges, p, s)})
-        entry = {"name": fc.name, "criterion": fc.criterion, "n": fc.n, "sections": sections}
+        entry = {"name": fc.name, "criterion": fc.criterion, "n": fc.n, "sections": sections,
+                 "sections_without_meshed_shores": unmeshed}
         for key in ("layers", "edges_crossed", "design"):
             v = [c[key] for c in sections if c[key] is not None]
             entry[key] = ({"min": min(v), "median": float(np.median(v))} if v else None)

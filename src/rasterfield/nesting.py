@@ -261,8 +261,12 @@ def read_levels(folder, report: dict, name: str | None = None) -> list:
 
     out = []
     for w in report.get("nesting", {}).get("windows", []):
-        values, grid = read_geotiff(Path(folder) / (w["size"] if name is None
-                                                     else w["criteria"][name]))
+        if name is None or name in w["criteria"]:
+            values, grid = read_geotiff(Path(folder) / (w["size"] if name is None
+                                                         else w["criteria"][name]))
+        else:  # the field was saturated all over the window, and left out of it
+            _, grid = read_geotiff(Path(folder) / w["size"])
+            values = np.full(grid.shape, np.inf, np.float32)
         out.append((values, grid, w["parent"]))
     return out
 

@@ -241,10 +241,10 @@ def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
                if nest else [])
     work_cells = _work_cells(level.field_cells, level.work)
     if windows:
-        nested = sum(w.work_cells for w in windows)
-        work_cells = {**work_cells, "nested_windows": nested,
-                      "total": work_cells["total"] + nested,
-                      "largest": max(work_cells["largest"], *(w.largest for w in windows))}
+        # "total" and "largest" stay the base grid's; the windows' are counted apart
+        work_cells = {**work_cells, "nested_windows": {
+            "total": sum(w.work_cells for w in windows),
+            "largest": max(w.largest for w in windows)}}
     return SizeGrid(inputs.grid, level.size, floor, level.fields, inputs, timings, work_cells,
                     windows, finest)
 
