@@ -20,7 +20,8 @@ N = 4
 F_MAX = 600.0
 # one polygon: land with a fjord 400 m wide (x in [-200, 200]) from y = -1000 to its head at
 # y = 3000, opening south to the sea
-LAND = shapely.difference(shapely.box(-6000, -1000, 6000, 8000), shapely.box(-200, -1000, 200, 3000))
+LAND = shapely.difference(shapely.box(-6000, -1000, 6000, 8000),
+                          shapely.box(-200, -1000, 200, 3000))
 WEST = [-1000.0, -900.0, 0.0, 2900.0]
 EAST = [0.0, -900.0, 1000.0, 2900.0]
 

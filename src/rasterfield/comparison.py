@@ -228,10 +228,14 @@ def _nested_report(raster, compared, ef, points: int, mode: str, config, seed: i
                             & (p[:, 1] <= cy1))]
             pts.append(p)
             values.append(bilinear(w.size, g, p[:, 0], p[:, 1]))
-            for name, c in w.criteria.items():
-                fc = next(f for f in config.fields if f.name == name)
-                crits.setdefault(name, []).append(
-                    bilinear(np.minimum(c, np.float32(fc.f_max)), g, p[:, 0], p[:, 1]))
+            for fc in compared:
+                if not criteria.of(fc.config).is_width:
+                    continue
+                f_max = fc.config.f_max
+                c = w.criteria.get(fc.config.name)  # None: saturated all over the window
+                crits.setdefault(fc.config.name, []).append(
+                    np.full(len(p), f_max) if c is None else
+                    bilinear(np.minimum(c, np.float32(f_max)), g, p[:, 0], p[:, 1]))
         pts = np.concatenate(pts)
         if not len(pts):
             out.append(entry)

@@ -269,11 +269,3 @@ def read_levels(folder, report: dict, name: str | None = None) -> list:
             values = np.full(grid.shape, np.inf, np.float32)
         out.append((values, grid, w["parent"]))
     return out
-
-
-def cells_per_level(windows: list[Window]) -> dict:
-    """Cells of the windows per level."""
-    out: dict = {}
-    for w in windows:
-        out[w.level] = out.get(w.level, 0) + w.grid.size
-    return out
