@@ -211,3 +211,42 @@ def test_compare_reports_each_level_against_the_exact_field_within_its_bound(tmp
         assert e["within_bound"] and e["criteria"]["channel"]["within_bound"]
         # in the level's own pixels: the error shrinks with the cell size
         assert e["size_error_away_from_cutoff"]["max"] <= e["bound_px"] * e["resolution"]
+
+
+def test_gradation_holds_within_every_level_and_across_window_edges_to_a_parent_cell(
+        tmp_path):
+    rate = 0.2
+    cfg = channel_config(tmp_path, 90.0, 100.0, finest=25.0)
+    graded = load_config(write_config(
+        tmp_path / "graded.toml", {**cfg.raw["grid"]}, cfg.raw["coastlines"], cfg.raw["sets"],
+        cfg.raw["fields"], size={"gradation": rate}))
+
+    def steps(result):
+        """The nested field as gmsh reads it, on a lattice of half the finest cell over the
+        windows and 300 m around them (inside the grid): |differences| between neighbours
+        along y, split into those within one level and those across a window edge."""
+        levels = [(result.size, result.grid)] + [(w.size, w.grid) for w in result.windows]
+        xmin, ymin, xmax, ymax = result.grid.bounds
+        b = np.array([w.grid.bounds for w in result.windows])
+        xs = np.arange(max(b[:, 0].min() - 300, xmin + 1), min(b[:, 2].max() + 300, xmax - 1),
+                       STEP)
+        ys = np.arange(max(b[:, 1].min() - 300, ymin + 1), min(b[:, 3].max() + 300, ymax - 1),
+                       STEP)
+        xx, yy = np.meshgrid(xs, ys)
+        s = composite(levels, xx.ravel(), yy.ravel()).reshape(xx.shape)
+        level = np.zeros(xx.shape, int)
+        for w in result.windows:
+            x0, y0, x1, y1 = w.grid.bounds
+            level[(xx >= x0) & (xx <= x1) & (yy >= y0) & (yy <= y1)] = w.level
+        d = np.abs(np.diff(s, axis=0))
+        seam = level[1:] != level[:-1]
+        return d[~seam], d[seam]
+
+    STEP = 12.5
+    within, across = steps(size_grid(graded))
+    assert across.size
+    assert within.max() <= rate * STEP * 1.0001
+    # a window edge may step by what bilinear reading of the parent's graded cells adds
+    assert across.max() <= rate * (STEP + 100.0)
+    steep, _ = steps(size_grid(cfg))
+    assert steep.max() > 1.5 * rate * STEP  # ungraded, the same lattice is steeper

@@ -19,8 +19,10 @@ The rule (per coastline field, cells where its ramp is not flat, ``f_min < f < f
   the variation of a size smaller than two of its cells.
 
 Each level floors its sizes at ``[size] floor``, or when none is set at a tenth of its own cell
-size. ``[size] gradation`` is applied on each level's grid alone: it does *not* hold across
-levels (a window's sizes can step down from the base sizes at the window's edge).
+size. ``[size] gradation`` holds across levels (:func:`grade`): every window's sizes are pushed
+into its parent as 2 x 2 block minima before the parent is graded, and every window is capped
+by its graded parent before it is graded itself; so the base grid (``size.tif``) then holds the
+finer levels' minima, graded outwards at its own cell size.
 """
 
 from __future__ import annotations
@@ -176,7 +178,8 @@ def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float) -> li
                         widths[result.config.name] = result.criterion
 
                 # own timings: the stages of a window are not those of the base grid
-                done = level_size(sub, Timings(), floor, sink=keep_width, only=only)
+                done = level_size(sub, Timings(), floor, sink=keep_width, only=only,
+                                  grade=False)
             cells = sum(done.field_cells.values()) + done.work.all_cells
             largest = max([*done.field_cells.values(), done.work.all_cells])
             windows.append(Window(level + 1, sub.grid, done.size, parent, box, done.fields,
@@ -186,6 +189,37 @@ def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float) -> li
             todo.append((level + 1, sub.grid, done.under_resolved, len(windows) - 1,
                          done.active))
     return windows
+
+
+def grade(base: np.ndarray, grid: Grid, windows: list[Window], rate: float) -> None:
+    """``[size] gradation`` across the levels, in place in ``base`` and every ``Window.size``
+    (all floored, ungraded, grid CRS units).
+
+    Finest first, each window's sizes go into its parent as the minimum of each 2 x 2 block
+    (the parent's cell); then, coarsest first, each level is graded
+    (:func:`rasterfield.sizefield.gradation`) after a window is capped by its graded parent,
+    read bilinearly at its cell centres. A fine minimum thus spreads outwards at every level
+    at ``rate``, and a window never exceeds the graded field around it: the limiter holds
+    across window edges, to the parent level's chamfer and interpolation.
+    """
+    from rasterfield.grid import bilinear
+    from rasterfield.sizefield import gradation
+
+    def values_of(k):
+        return base if k is None else windows[k].size
+
+    for w in reversed(windows):
+        b = w.box
+        block = w.size.reshape(b.shape[0], 2, b.shape[1], 2).min(axis=(1, 3))
+        parent = values_of(w.parent)[b.row0:b.row1, b.col0:b.col1]
+        np.minimum(parent, block, out=parent)
+    gradation(base, grid.resolution, rate)
+    for w in windows:
+        pgrid = grid if w.parent is None else windows[w.parent].grid
+        xx, yy = np.meshgrid(w.grid.x, w.grid.y)
+        cap = bilinear(values_of(w.parent), pgrid, xx, yy).astype(np.float32)
+        np.minimum(w.size, cap, out=w.size)
+        gradation(w.size, w.grid.resolution, rate)
 
 
 def levels_of(windows: list[Window]) -> int:
@@ -242,7 +276,7 @@ def report(windows: list[Window], finest: float) -> dict:
     """What ``build.json`` says of the nesting (files are added by the build)."""
     return {"finest": finest, "levels": levels_of(windows),
             "rule": {"width_cells": WIDTH_CELLS, "size_cells": SIZE_CELLS, "margin": MARGIN},
-            "gradation": "per level (does not hold across levels)",
+            "gradation": "across levels (rasterfield.nesting.grade)",
             "windows": [{"level": w.level, "bounds": list(w.grid.bounds),
                          "resolution": w.grid.resolution, "shape": list(w.grid.shape),
                          "parent": w.parent, "work_cells": w.work_cells,

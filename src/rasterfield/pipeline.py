@@ -235,10 +235,16 @@ def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
     timings = timings or Timings()
     inputs = inputs or prepare(config, timings)
     floor = floor_of(config, inputs.grid)
-    level = level_size(inputs, timings, floor, sink=sink, keep_fields=keep_fields)
     finest = nesting.finest_of(config, inputs.grid)
+    nest = nest and finest < inputs.grid.resolution / 2 * (1 + 1e-9)
+    # with nesting, the gradation is applied across the levels once they are all known
+    level = level_size(inputs, timings, floor, sink=sink, keep_fields=keep_fields,
+                       grade=not nest)
     windows = (nesting.refine(inputs, level.under_resolved, level.active, timings, finest)
                if nest else [])
+    if nest and config.size.gradation:
+        with timings.stage("gradation"):
+            nesting.grade(level.size, inputs.grid, windows, config.size.gradation)
     work_cells = _work_cells(level.field_cells, level.work)
     if windows:
         # "total" and "largest" stay the base grid's; the windows' are counted apart
@@ -265,10 +271,10 @@ class LevelSize:
 
 
 def level_size(inputs: Inputs, timings: Timings, floor: float, sink=None,
-               keep_fields: bool = False, only=None) -> LevelSize:
+               keep_fields: bool = False, only=None, grade: bool = True) -> LevelSize:
     """The minimum over the fields of their ramped sizes on ``inputs.grid``, floored at
-    ``floor`` (true length) and graded by ``[size] gradation`` on that grid alone, in grid CRS
-    units; see :func:`size_grid`. ``only``: the names of the fields to compute (None: all);
+    ``floor`` (true length) and, with ``grade``, graded by ``[size] gradation`` on that grid
+    alone, in grid CRS units; see :func:`size_grid`. ``only``: the names of the fields to compute (None: all);
     the others are taken as saturated (size_max) here. ``LevelSize.active`` holds, per field,
     where it is not saturated (:func:`rasterfield.nesting.active_blocks`)."""
     from rasterfield.nesting import active_blocks, under_resolved
@@ -294,7 +300,7 @@ def level_size(inputs: Inputs, timings: Timings, floor: float, sink=None,
         if fc.name not in active:  # not computed: saturated here
             np.minimum(size, np.float32(fc.size_max), out=size)
     final_size(size, floor, grid)
-    if config.size.gradation:
+    if config.size.gradation and grade:
         with timings.stage("gradation"):
             gradation(size, grid.resolution, config.size.gradation)
     return LevelSize(size, summaries, field_cells, work, flag, active)
