@@ -24,7 +24,10 @@ class ConfigError(ValueError):
 class GridConfig:
     """``[grid]``: ``bounds`` in the grid CRS, or ``lonlat_bounds`` (degrees) whose projected
     envelope the grid covers. ``crs = "stereographic"`` centres a stereographic projection of
-    the sphere on ``centre`` (default: the middle of ``lonlat_bounds``)."""
+    the sphere on ``centre`` (default: the middle of ``lonlat_bounds``). ``finest`` (CRS units):
+    the smallest cell size of the nested refinement windows (:mod:`rasterfield.nesting`); None
+    is the default, ``resolution / DEFAULT_FINEST_DIVISOR``; ``finest = resolution`` turns
+    nesting off."""
 
     crs: str
     bounds: tuple[float, float, float, float] | None
@@ -32,6 +35,11 @@ class GridConfig:
     halo: float | None = None
     lonlat_bounds: tuple[float, float, float, float] | None = None
     centre: tuple[float, float] | None = None
+    finest: float | None = None
+
+
+DEFAULT_FINEST_DIVISOR = 32
+"""``[grid] finest`` defaults to the resolution over this (5 nested levels: 200 m -> 6.25 m)."""
 
 
 @dataclass(frozen=True)
@@ -50,9 +58,15 @@ class CoastlinesConfig:
 
 @dataclass(frozen=True)
 class SetConfig:
+    """``[sets.X]``: coastlines by ``ids`` or by a ``within`` box, or every coastline when only
+    ``clip`` is given; ``clip`` (a box ``(xmin, ymin, xmax, ymax)`` in the grid CRS, or the
+    path of a polygon file) keeps only the parts of those coastlines inside it, for strait and
+    proximity fields (:func:`rasterfield.inputs.clip_sets`)."""
+
     name: str
     ids: tuple[str, ...] | None = None
     within: tuple[float, float, float, float] | None = None
+    clip: tuple[float, float, float, float] | Path | None = None
 
 
 @dataclass(frozen=True)
@@ -187,11 +201,19 @@ def parse_config(raw: dict, path: Path) -> Config:
     grid = _grid(_table(raw, "grid", where, required=True), where)
     coastlines = _coastlines(_table(raw, "coastlines", where), where, base) \
         if "coastlines" in raw else None
-    sets = _sets(_table(raw, "sets", where), where)
+    sets = _sets(_table(raw, "sets", where), where, base)
     fields_raw = raw.get("fields")
     if not isinstance(fields_raw, list) or not fields_raw:
         raise ConfigError(f"{where}: at least one [[fields]] table is needed")
     fields = tuple(_field(f, k, where, sets) for k, f in enumerate(fields_raw, 1))
+    for f in fields:
+        for role, name in criteria.of(f).sets(f).items():
+            if sets[name].clip is not None and criteria.of(f).whole_coastlines:
+                raise ConfigError(
+                    f"{where}: field {f.name!r}: {role} = {name!r} is a clipped set, but a "
+                    f"{f.criterion} field needs whole coastlines (pieces of one coastline meet "
+                    "at the clip edge, where the distance to the nearest different coastline "
+                    "would be 0); drop 'clip' or use a set without it")
     names = [f.name for f in fields]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
@@ -212,8 +234,8 @@ def parse_config(raw: dict, path: Path) -> Config:
 
 
 def _grid(g: dict, where: str) -> GridConfig:
-    _known(g, {"crs", "bounds", "lonlat_bounds", "centre", "resolution", "halo"}, where,
-           "[grid]")
+    _known(g, {"crs", "bounds", "lonlat_bounds", "centre", "resolution", "halo", "finest"},
+           where, "[grid]")
     if ("bounds" in g) == ("lonlat_bounds" in g):
         raise ConfigError(f"{where}: [grid]: give exactly one of 'bounds' (grid CRS) or "
                           "'lonlat_bounds' (degrees)")
@@ -230,7 +252,12 @@ def _grid(g: dict, where: str) -> GridConfig:
         halo=_num(g, "halo", where, "[grid]", minimum=0.0),
         lonlat_bounds=_box(g, "lonlat_bounds", where, "[grid]"),
         centre=tuple(float(c) for c in centre) if centre is not None else None,
+        finest=_num(g, "finest", where, "[grid]", positive=True),
     )
+    if grid.finest is not None and grid.finest > grid.resolution:
+        raise ConfigError(f"{where}: [grid]: finest ({grid.finest:g}) must not exceed resolution "
+                          f"({grid.resolution:g}): it is the smallest cell size of the nested "
+                          "refinement windows; finest = resolution turns nesting off")
     if grid.lonlat_bounds is not None and not (
             -90 <= grid.lonlat_bounds[1] and grid.lonlat_bounds[3] <= 90):
         raise ConfigError(f"{where}: [grid]: lonlat_bounds latitudes must lie in [-90, 90], "
@@ -266,21 +293,38 @@ def _coastlines(c: dict, where: str, base: Path) -> CoastlinesConfig:
     )
 
 
-def _sets(table: dict, where: str) -> dict[str, SetConfig]:
+def _sets(table: dict, where: str, base: Path) -> dict[str, SetConfig]:
     sets = {}
     for name, s in table.items():
         sec = f"[sets.{name}]"
         if not isinstance(s, dict):
             raise ConfigError(f"{where}: {sec} must be a table")
-        _known(s, {"ids", "within"}, where, sec)
-        if ("ids" in s) == ("within" in s):
-            raise ConfigError(f"{where}: {sec} needs exactly one of 'ids' or 'within'")
+        _known(s, {"ids", "within", "clip"}, where, sec)
+        if ("ids" in s and "within" in s) or not ({"ids", "within", "clip"} & set(s)):
+            raise ConfigError(f"{where}: {sec} needs exactly one of 'ids' or 'within' (or only "
+                              "'clip': the parts of every coastline inside it)")
         ids = s.get("ids")
         if ids is not None and (not isinstance(ids, list) or not ids):
             raise ConfigError(f"{where}: {sec} ids must be a non-empty list of coastline ids")
         sets[name] = SetConfig(name, tuple(str(i) for i in ids) if ids is not None else None,
-                               _box(s, "within", where, sec))
+                               _box(s, "within", where, sec), _clip(s, where, sec, base))
     return sets
+
+
+def _clip(s: dict, where: str, sec: str, base: Path):
+    """``clip``: a box [xmin, ymin, xmax, ymax] (grid CRS) or the path of a polygon file."""
+    if "clip" not in s:
+        return None
+    v = s["clip"]
+    if isinstance(v, str):
+        path = _path(base, v)
+        if not path.is_file():
+            raise ConfigError(f"{where}: {sec}: clip = {v!r}: no such polygon file ({path})")
+        return path
+    if not isinstance(v, list):
+        raise ConfigError(f"{where}: {sec}: clip must be a box [xmin, ymin, xmax, ymax] in the "
+                          f"grid CRS or the path of a polygon file, got {v!r}")
+    return _box(s, "clip", where, sec)
 
 
 def _bathymetry(b: dict, where: str, base: Path) -> dict:

@@ -12,7 +12,7 @@ import json
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +49,7 @@ class Work:
 
             h, grid = self.inputs.halo, self.out
             with self._timings.stage("source cells"):
-                self._sources = Sources(self.inputs.coastlines.lines, grid,
+                self._sources = Sources(self.inputs.source_lines, grid,
                                         Box(-h, grid.ny + h, -h, grid.nx + h))
         return self._sources
 
@@ -105,13 +105,13 @@ class FieldWork:
     def lines(self, set_name: str | None = None) -> np.ndarray:
         """The coastlines of a set (all of them for None), shapely lines in the grid CRS."""
         inputs = self._work.inputs
-        coast = inputs.coastlines
-        return coast.lines if set_name is None else coast.lines[inputs.sets[set_name]]
+        lines = inputs.coastlines.lines
+        return lines if set_name is None else inputs.source_lines[inputs.members[set_name]]
 
     def mask(self, set_name: str | None = None) -> np.ndarray:
         """Source cells of a set (all coastlines for None) on the window's grid (bool): the
         cells the coastlines touch (:mod:`rasterfield._burn`), the same in every window."""
-        members = None if set_name is None else self._work.inputs.sets[set_name]
+        members = None if set_name is None else self._work.inputs.members[set_name]
         self._rasterised = True
         return self._work.sources().mask(self.window.array, members)
 
@@ -120,7 +120,8 @@ class FieldWork:
         :func:`rasterfield.rasterize.label_raster` gives it: ``(labels, shared_index,
         shared_label)``, coastline k of the set labelled k + 1."""
         self._rasterised = True
-        return self._work.sources().labels(self.window.array, self._work.inputs.sets[set_name])
+        return self._work.sources().labels(self.window.array,
+                                           self._work.inputs.members[set_name])
 
     def distance(self, set_name: str | None = None) -> np.ndarray:
         """Distance (float32, true lengths) on the window's grid to the coastlines of a set, or
@@ -168,8 +169,10 @@ class FieldResult:
     seconds: float = 0.0
 
 
-def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | None = None):
-    """Compute the fields one after the other, yielding a :class:`FieldResult` for each.
+def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | None = None,
+                only=None):
+    """Compute the fields one after the other (those named in ``only``, all for None),
+    yielding a :class:`FieldResult` for each.
 
     Each field is computed on its window (:func:`rasterfield.inputs.plan_windows`) and is
     f_max elsewhere. Only one field's grids are alive at a time (plus the distance to all
@@ -180,12 +183,13 @@ def iter_fields(inputs: Inputs, timings: Timings | None = None, work: Work | Non
 
     timings = timings or Timings()
     work = work or Work(inputs, timings)
-    with progress(len(inputs.config.fields), "size fields", unit="fields") as bar:
-        yield from _fields(inputs, timings, work, bar)
+    fields = [fc for fc in inputs.config.fields if only is None or fc.name in only]
+    with progress(len(fields), "size fields", unit="fields") as bar:
+        yield from _fields(inputs, fields, timings, work, bar)
 
 
-def _fields(inputs, timings, work, bar):
-    for fc in inputs.config.fields:
+def _fields(inputs, fields, timings, work, bar):
+    for fc in fields:
         t0 = time.perf_counter()
         with timings.stage(f"field {fc.name!r} ({fc.criterion})"):
             window = work.window(fc)
@@ -205,7 +209,11 @@ def _fields(inputs, timings, work, bar):
 @dataclass
 class SizeGrid:
     """The final size field on the output grid, in grid CRS units (what gmsh reads; on a
-    stereographic grid the true size times the scale factor), and what was computed on the way."""
+    stereographic grid the true size times the scale factor), and what was computed on the way.
+
+    ``windows``: the nested refinement windows (:class:`rasterfield.nesting.Window`, coarsest
+    level first), each with its own finer size grid; empty when nothing was under-resolved or
+    nesting is off (``[grid] finest = resolution``)."""
 
     grid: Grid
     size: np.ndarray
@@ -214,36 +222,95 @@ class SizeGrid:
     inputs: Inputs
     timings: Timings
     work_cells: dict
+    windows: list = field(default_factory=list)
+    finest: float = 0.0
 
 
 def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
-              timings=None) -> SizeGrid:
-    """The minimum over all fields of their ramped sizes, floored at ``[size] floor``.
+              timings=None, nest: bool = True) -> SizeGrid:
+    """The minimum over all fields of their ramped sizes, floored at ``[size] floor``, and the
+    nested refinement windows where the grid under-resolves a field
+    (:func:`rasterfield.nesting.refine`; not with ``nest=False``).
 
-    ``sink(FieldResult)`` is called with each field as it is computed (the build writes its
-    GeoTIFFs there); with ``keep_fields`` the results are kept in ``SizeGrid.fields``, else a
-    summary dict of each. ``inputs`` (from :func:`prepare`) saves reading the coastlines again.
+    ``sink(FieldResult)`` is called with each field of the base grid as it is computed (the
+    build writes its GeoTIFFs there); with ``keep_fields`` the results are kept in
+    ``SizeGrid.fields``, else a summary dict of each. ``inputs`` (from :func:`prepare`) saves
+    reading the coastlines again.
     """
+    from rasterfield import nesting
+
     timings = timings or Timings()
     inputs = inputs or prepare(config, timings)
-    size = np.full(inputs.grid.shape, np.inf, np.float32)
+    floor = floor_of(config, inputs.grid)
+    finest = nesting.finest_of(config, inputs.grid)
+    nest = nest and nesting.nests(config, inputs.grid)
+    # with nesting, the gradation is applied across the levels once they are all known
+    level = level_size(inputs, timings, floor, sink=sink, keep_fields=keep_fields,
+                       grade=not nest)
+    windows = (nesting.refine(inputs, level.under_resolved, level.active, timings, finest)
+               if nest else [])
+    if nest and config.size.gradation:
+        with timings.stage("gradation"):
+            nesting.grade(level.size, inputs.grid, windows, config.size.gradation)
+    work_cells = _work_cells(level.field_cells, level.work)
+    if windows:
+        # "total" and "largest" stay the base grid's; the windows' are counted apart
+        work_cells = {**work_cells, "nested_windows": {
+            "total": sum(w.work_cells for w in windows),
+            "largest": max(w.largest for w in windows)}}
+    return SizeGrid(inputs.grid, level.size, floor, level.fields, inputs, timings, work_cells,
+                    windows, finest)
+
+
+@dataclass
+class LevelSize:
+    """The size grid of one level (the base grid or a nested window) and what came with it:
+    the field results or summaries, the cells each field's transforms ran on, the shared
+    :class:`Work`, and the cells a finer level should refine
+    (:func:`rasterfield.nesting.under_resolved`; bool, the grid's shape)."""
+
+    size: np.ndarray
+    fields: list
+    field_cells: dict
+    work: Work
+    under_resolved: np.ndarray
+    active: dict
+
+
+def level_size(inputs: Inputs, timings: Timings, floor: float, sink=None,
+               keep_fields: bool = False, only=None, grade: bool = True) -> LevelSize:
+    """The minimum over the fields of their ramped sizes on ``inputs.grid``, floored at
+    ``floor`` (true length) and, with ``grade``, graded by ``[size] gradation`` on that grid
+    alone, in grid CRS units; see :func:`size_grid`. ``only``: the names of the fields to compute (None: all);
+    the others are taken as saturated (size_max) here. ``LevelSize.active`` holds, per field,
+    where it is not saturated (:func:`rasterfield.nesting.active_blocks`)."""
+    from rasterfield.nesting import active_blocks, under_resolved
+
+    config = inputs.config
+    grid = inputs.grid
+    size = np.full(grid.shape, np.inf, np.float32)
+    flag = np.zeros(grid.shape, bool)
     summaries = []
     work = Work(inputs, timings)
     field_cells = {}
-    for result in iter_fields(inputs, timings, work):
+    active = {}
+    for result in iter_fields(inputs, timings, work, only):
         field_cells[result.config.name] = result.info["work_cells"]
         np.minimum(size, result.size, out=size)
+        flag |= under_resolved(result, grid.resolution)
+        active[result.config.name] = active_blocks(result)
         summaries.append(result if keep_fields else _summary(result))
         if sink is not None:
             sink(result)
         del result
-    floor = floor_of(config, inputs.grid)
-    final_size(size, floor, inputs.grid)
-    if config.size.gradation:
+    for fc in config.fields:
+        if fc.name not in active:  # not computed: saturated here
+            np.minimum(size, np.float32(fc.size_max), out=size)
+    final_size(size, floor, grid)
+    if config.size.gradation and grade:
         with timings.stage("gradation"):
-            gradation(size, inputs.grid.resolution, config.size.gradation)
-    return SizeGrid(inputs.grid, size, floor, summaries, inputs, timings,
-                    _work_cells(field_cells, work))
+            gradation(size, grid.resolution, config.size.gradation)
+    return LevelSize(size, summaries, field_cells, work, flag, active)
 
 
 def _work_cells(field_cells: dict, work: Work) -> dict:
@@ -318,7 +385,8 @@ def settled_size_grid(config: Config, inputs: Inputs, timings: Timings, sink=Non
     dropped, passes = [], 0
     bounds = config.mesh.bounds or inputs.grid.bounds
     while True:
-        result = size_grid(config, sink=sink, inputs=inputs, timings=timings)
+        # the base level settles the islands; nested windows follow once, on the islands kept
+        result = size_grid(config, sink=sink, inputs=inputs, timings=timings, nest=False)
         passes += 1
         small = too_small_islands(inputs.coastlines, result.size, inputs.grid, bounds,
                                   config.mesh.min_island_area)
@@ -331,6 +399,10 @@ def settled_size_grid(config: Config, inputs: Inputs, timings: Timings, sink=Non
         log.info("%d island(s) too small for the size field are dropped; computing the size "
                  "grid again without them", small.size)
         inputs = without(inputs, small, ISLANDS_DROPPED)
+    from rasterfield.nesting import nests
+
+    if nests(config, inputs.grid):
+        result = size_grid(config, inputs=inputs, timings=timings)
     return result, inputs, {"dropped": len(dropped), "dropped_ids": dropped, "passes": passes,
                             "settled": not small.size,
                             "still_too_small": [inputs.coastlines.ids[k] for k in small]}
@@ -340,6 +412,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
                 plot: bool = True) -> dict:
     """Compute the size field and write every build output into ``folder`` (a staging folder:
     no transaction here), ``build.json`` last with the manifest of the others."""
+    from rasterfield import nesting
     from rasterfield.io.geotiff import write_geotiff
     from rasterfield.io.pos import write_pos
     from rasterfield.io.structured import write_structured
@@ -367,8 +440,24 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         write_geotiff(folder / layout.SIZE_TIF, size, grid, "size", land=land)
     with timings.stage("write size.structured"):
         write_structured(folder / layout.SIZE_STRUCTURED, size, grid)
+    windows = result.windows
+    window_files = []
+    for k, w in enumerate(windows):
+        window_files.append(layout.window_tif(w.level, k))
+        with timings.stage("write nested windows"):
+            write_geotiff(folder / window_files[-1], w.size, w.grid, f"size (level {w.level})")
+            for name, crit in w.criteria.items():
+                window_files.append(layout.window_criterion_tif(w.level, k, name))
+                write_geotiff(folder / window_files[-1], crit, w.grid,
+                              f"criterion of {name} (level {w.level})")
     with timings.stage("write size.pos"):
-        pos = write_pos(folder / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
+        if windows:
+            from rasterfield.io.pos import write_nested_pos
+
+            pos = write_nested_pos(folder / layout.SIZE_POS, _pos_levels(size, grid, windows),
+                                   tolerance=pos_tolerance)
+        else:
+            pos = write_pos(folder / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
     if plot:
         from rasterfield.plot import plot_size
         with timings.stage("write size.png"):
@@ -391,6 +480,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
                        "invalid_polygons": inputs.coastlines.invalid if inputs.coastlines else 0,
                        "skipped": inputs.skipped,
                        "sets": {k: int(v.size) for k, v in inputs.sets.items()}},
+        "nesting": nesting.report(windows, result.finest),
         "pos": pos,
         "timings_s": timings.stages,
         "peak_memory_after_stage_bytes": timings.peaks,
@@ -399,6 +489,18 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     }
     report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / grid.size
     written = [f for f in layout.build_files(config, plot) if f != layout.BUILD_JSON]
+    written += window_files
     report["manifest"] = manifest(folder, written)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
+
+
+def _pos_levels(size: np.ndarray, grid: Grid, windows: list) -> list:
+    """The levels of :func:`rasterfield.io.pos.write_nested_pos`: the base grid and every
+    window, each with the bounds of the windows directly inside it."""
+    from rasterfield.nesting import children
+
+    levels = [(size, grid, [c.grid.bounds for c in children(windows, None)])]
+    for k, w in enumerate(windows):
+        levels.append((w.size, w.grid, [c.grid.bounds for c in children(windows, k)]))
+    return levels

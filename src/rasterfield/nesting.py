@@ -1,0 +1,311 @@
+"""Nested refinement windows: the fields recomputed on finer grids where the base grid
+under-resolves them.
+
+The raster sees nothing narrower than its cells: a width computed from two EDTs is off by up to
+1.42 h (two half cell diagonals), and the floor of a tenth of a cell caps w / n. After the base
+grid, the cells where a field is under-resolved (:func:`under_resolved`) are grouped into
+rectangles (:func:`refine_boxes`); each becomes a window of half the cell size, on which every
+field is computed again with its own exact, source-bounded halo
+(:func:`rasterfield.inputs.nested_inputs`): inside a window the fields are those of a uniform
+build at the finer resolution. Windows nest recursively, halving the cell size per level, until
+nothing is under-resolved or the next level would be finer than ``[grid] finest``.
+
+The rule (per coastline field, cells where its ramp is not flat, ``f_min < f < f_max``):
+
+- a width field (strait, group) is under-resolved where ``w = n f < 14 h``: the raster width
+  error, up to 1.42 h, is then above 10% of w, and elements across (w / size) carry the same
+  relative error: 10% keeps the count within the 0.8 n the mesh report asks for, whatever n is;
+- any other coastline field (proximity) where its size is below 2 h: the grid then cannot hold
+  the variation of a size smaller than two of its cells.
+
+Each level floors its sizes at ``[size] floor``, or when none is set at a tenth of its own cell
+size. ``[size] gradation`` holds across levels (:func:`grade`): every window's sizes are pushed
+into its parent as 2 x 2 block minima before the parent is graded, and every window is capped
+by its graded parent before it is graded itself; so the base grid (``size.tif``) then holds the
+finer levels' minima, graded outwards at its own cell size.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from dataclasses import dataclass
+
+import numpy as np
+
+from rasterfield import layout
+from rasterfield.config import DEFAULT_FINEST_DIVISOR
+from rasterfield.grid import Box, Grid
+from rasterfield.timing import Timings
+
+log = logging.getLogger(__name__)
+
+WIDTH_CELLS = 14.0
+"""A width is under-resolved below this many cells (error 1.42 h > 10% of w)."""
+SIZE_CELLS = 2.0
+"""Any other field's size is under-resolved below this many cells."""
+MARGIN = 4
+"""Cells of the parent level added around the under-resolved cells of a window."""
+ACTIVE_BLOCK = 8
+"""Cells a side of the blocks in which a field's activity is remembered (:func:`active_blocks`)."""
+
+
+@dataclass
+class Window:
+    """One nested refinement window.
+
+    ``level`` (1 for the first nesting), ``grid`` (its cells, half the parent's size),
+    ``size`` (the window's size grid, grid CRS units, as the base grid's), ``parent`` (index of
+    the parent window in the list :func:`refine` returns, None for the base grid), ``box``
+    (its cells in the parent's grid), ``fields`` (summaries of its fields), ``criteria``
+    (name -> criterion grid of each width field, true lengths, for the mesh report's narrowest
+    sections), ``work_cells`` (cells its transforms ran on) and ``largest`` (its largest such
+    array).
+    """
+
+    level: int
+    grid: Grid
+    size: np.ndarray
+    parent: int | None
+    box: Box
+    fields: list
+    criteria: dict
+    work_cells: int
+    largest: int
+
+
+def finest_of(config, grid: Grid) -> float:
+    """``[grid] finest``, else the base resolution / :data:`DEFAULT_FINEST_DIVISOR` (CRS
+    units)."""
+    return config.grid.finest or grid.resolution / DEFAULT_FINEST_DIVISOR
+
+
+def nests(config, grid: Grid) -> bool:
+    """Whether a build of ``config`` on ``grid`` refines at all: ``finest`` at most half the
+    base cell (``finest = resolution`` turns nesting off)."""
+    return finest_of(config, grid) < grid.resolution / 2 * (1 + 1e-9)
+
+
+def under_resolved(result, h: float) -> np.ndarray:
+    """Cells of a field (:class:`rasterfield.pipeline.FieldResult`) that a grid of cell size
+    ``h`` (CRS units) under-resolves: bool, the field's shape (see the module's rule).
+    Bathymetry fields never are: a grid finer than the DEM adds nothing."""
+    from rasterfield import criteria
+
+    fc = result.config
+    c = criteria.of(fc)
+    f = result.criterion
+    if c.needs != "coastlines":
+        return np.zeros(f.shape, bool)
+    active = (f > np.float32(fc.f_min)) & (f < np.float32(fc.f_max))
+    if c.is_width:
+        return active & (f * np.float32(fc.params["n"]) < np.float32(WIDTH_CELLS * h))
+    return active & (result.size < np.float32(SIZE_CELLS * h))
+
+
+def active_blocks(result, block: int = ACTIVE_BLOCK) -> np.ndarray:
+    """Where a field (:class:`rasterfield.pipeline.FieldResult`) is not saturated (f < f_max),
+    per block of ``block`` x ``block`` cells (bool, the grid's shape divided by ``block``,
+    rounded up): what :func:`refine` reads to leave out of a window the fields saturated all
+    over it, without keeping every field's grid."""
+    f = result.criterion
+    ny, nx = f.shape
+    by, bx = -(-ny // block), -(-nx // block)
+    out = np.zeros((by, bx), bool)
+    rows, cols = np.nonzero(f < np.float32(result.config.f_max))
+    out[rows // block, cols // block] = True
+    return out
+
+
+def _active_in(active: np.ndarray, box: Box, block: int = ACTIVE_BLOCK) -> bool:
+    """Whether any block of ``active`` (:func:`active_blocks`) meets the cells of ``box``."""
+    return bool(active[box.row0 // block:-(-box.row1 // block),
+                       box.col0 // block:-(-box.col1 // block)].any())
+
+
+def refine_boxes(flag: np.ndarray, margin: int = MARGIN) -> list[Box]:
+    """Disjoint rectangles holding every flagged cell with ``margin`` cells around it, clipped to
+    the grid: 8-connected clusters of flagged cells, each boxed and grown, boxes that overlap
+    or touch merged, until none do. In the cells of ``flag``'s grid."""
+    from scipy import ndimage
+
+    if not flag.any():
+        return []
+    ny, nx = flag.shape
+    mask = flag
+    count = -1
+    while True:
+        labels, n = ndimage.label(mask, structure=np.ones((3, 3), bool))
+        boxes = [Box(max(0, s[0].start - margin), min(ny, s[0].stop + margin),
+                     max(0, s[1].start - margin), min(nx, s[1].stop + margin))
+                 for s in ndimage.find_objects(labels)]
+        if n == count:
+            return boxes
+        count = n
+        mask = np.zeros(flag.shape, bool)
+        for b in boxes:
+            mask[b.row0:b.row1, b.col0:b.col1] = True
+        margin = 0  # grown once; later rounds only merge
+
+
+def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float) -> list[Window]:
+    """Nested refinement windows below the base grid of ``inputs`` whose cells ``flag`` (bool,
+    the grid's shape) are under-resolved, recursively, none finer than ``finest`` (CRS units).
+    ``active``: per field, where it is not saturated on the base grid (:func:`active_blocks`);
+    a window computes only the fields active in it, the others saturate (size_max) there.
+
+    Returns the windows, every parent before its children.
+    """
+    from rasterfield import criteria
+    from rasterfield.inputs import nested_inputs
+    from rasterfield.pipeline import level_size
+
+    windows: list[Window] = []
+    todo = [(0, inputs.grid, flag, None, active)]
+    while todo:
+        level, grid, flag, parent, active = todo.pop(0)
+        # the next level's cells would be finer than ``finest``: stop (rounding aside)
+        if grid.resolution / 2 < finest * (1 - 1e-9):
+            if flag.any():
+                log.info("level %d (cell %g): %d cells still under-resolved; [grid] finest = %g "
+                         "stops the nesting", level, grid.resolution, int(flag.sum()), finest)
+            continue
+        for box in refine_boxes(flag):
+            # a field saturated all over the window at this level is left out of it (the
+            # window's arrays would otherwise reach as far as its reach, for nothing)
+            only = [name for name, a in active.items() if _active_in(a, box)]
+            with timings.stage(f"nested level {level + 1}"):
+                sub = nested_inputs(inputs, grid, box, only)
+                floor = inputs.config.size.floor or sub.grid.resolution / 10
+                widths = {}
+
+                def keep_width(result, widths=widths):
+                    if criteria.of(result.config).is_width:
+                        widths[result.config.name] = result.criterion
+
+                # own timings: the stages of a window are not those of the base grid
+                done = level_size(sub, Timings(), floor, sink=keep_width, only=only,
+                                  grade=False)
+            cells = sum(done.field_cells.values()) + done.work.all_cells
+            largest = max([*done.field_cells.values(), done.work.all_cells])
+            windows.append(Window(level + 1, sub.grid, done.size, parent, box, done.fields,
+                                  widths, cells, largest))
+            log.info("nested level %d: window %d x %d cells of %g at %s", level + 1,
+                     sub.grid.ny, sub.grid.nx, sub.grid.resolution, list(sub.grid.bounds))
+            todo.append((level + 1, sub.grid, done.under_resolved, len(windows) - 1,
+                         done.active))
+    return windows
+
+
+def grade(base: np.ndarray, grid: Grid, windows: list[Window], rate: float) -> None:
+    """``[size] gradation`` across the levels, in place in ``base`` and every ``Window.size``
+    (all floored, ungraded, grid CRS units).
+
+    Finest first, each window's sizes go into its parent as the minimum of each 2 x 2 block
+    (the parent's cell); then, coarsest first, each level is graded
+    (:func:`rasterfield.sizefield.gradation`) after a window is capped by its graded parent,
+    read bilinearly at its cell centres. A fine minimum thus spreads outwards at every level
+    at ``rate``, and a window never exceeds the graded field around it: the limiter holds
+    across window edges, to the parent level's chamfer and interpolation.
+    """
+    from rasterfield.grid import bilinear
+    from rasterfield.sizefield import gradation
+
+    def values_of(k):
+        return base if k is None else windows[k].size
+
+    for w in reversed(windows):
+        b = w.box
+        block = w.size.reshape(b.shape[0], 2, b.shape[1], 2).min(axis=(1, 3))
+        parent = values_of(w.parent)[b.row0:b.row1, b.col0:b.col1]
+        np.minimum(parent, block, out=parent)
+    gradation(base, grid.resolution, rate)
+    for w in windows:
+        pgrid = grid if w.parent is None else windows[w.parent].grid
+        xx, yy = np.meshgrid(w.grid.x, w.grid.y)
+        cap = bilinear(values_of(w.parent), pgrid, xx, yy).astype(np.float32)
+        np.minimum(w.size, cap, out=w.size)
+        gradation(w.size, w.grid.resolution, rate)
+
+
+def levels_of(windows: list[Window]) -> int:
+    """The number of nested levels (0 without windows)."""
+    return max((w.level for w in windows), default=0)
+
+
+def children(windows: list[Window], parent: int | None) -> list[Window]:
+    """The windows directly inside ``parent`` (an index into ``windows``; None: the base)."""
+    return [w for w in windows if w.parent == parent]
+
+
+def composite(levels: list, x, y) -> np.ndarray:
+    """A nested field at points (``x``, ``y``, CRS units): bilinear in the finest level holding
+    each point (a window holds the points of its bounds), as gmsh's PostView reads ``size.pos``.
+
+    ``levels``: ``(values, grid)`` of the base grid first, then every window, each after its
+    parent (as :func:`refine` and :func:`read_levels` give them). float64, the shape of ``x``.
+    """
+    from rasterfield.grid import bilinear
+
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    values, grid = levels[0][:2]
+    out = bilinear(values, grid, x, y)
+    for values, grid, *_ in levels[1:]:  # parents first: finer levels overwrite coarser ones
+        xmin, ymin, xmax, ymax = grid.bounds
+        inside = (x >= xmin) & (x <= xmax) & (y >= ymin) & (y <= ymax)
+        if inside.any():
+            out[inside] = bilinear(values, grid, x[inside], y[inside])
+    return out
+
+
+def finest_cells(levels: list) -> list:
+    """For each level of ``levels`` (``(values, grid, parent)``, the base first with parent
+    None, then the windows, ``parent`` an index among the windows), the bool mask of its cells
+    that no finer level covers: where that level is the finest."""
+    out = []
+    for k, (values, grid, _) in enumerate(levels):
+        own = np.ones(values.shape, bool)
+        me = None if k == 0 else k - 1
+        for child_values, child, parent in levels[1:]:
+            if parent != me:
+                continue
+            xmin, ymin, xmax, ymax = child.bounds
+            cols = (grid.x > xmin) & (grid.x < xmax)
+            rows = (grid.y > ymin) & (grid.y < ymax)
+            own[np.ix_(rows, cols)] = False
+        out.append(own)
+    return out
+
+
+def report(windows: list[Window], finest: float) -> dict:
+    """What ``build.json`` says of the nesting (files are added by the build)."""
+    return {"finest": finest, "levels": levels_of(windows),
+            "rule": {"width_cells": WIDTH_CELLS, "size_cells": SIZE_CELLS, "margin": MARGIN},
+            "gradation": "across levels (rasterfield.nesting.grade)",
+            "windows": [{"level": w.level, "bounds": list(w.grid.bounds),
+                         "resolution": w.grid.resolution, "shape": list(w.grid.shape),
+                         "parent": w.parent, "work_cells": w.work_cells,
+                         "size_min": float(w.size.min()),
+                         "size": layout.window_tif(w.level, k),
+                         "criteria": {name: layout.window_criterion_tif(w.level, k, name)
+                                      for name in w.criteria}}
+                        for k, w in enumerate(windows)]}
+
+
+def read_levels(folder, report: dict, name: str | None = None) -> list:
+    """The nested windows of a build in ``folder`` (its ``build.json`` report): for each
+    window, coarsest first, ``(values, grid, parent)``, ``values`` its size grid (``name``
+    None) or the criterion of width field ``name``."""
+    from rasterfield.io.geotiff import read_geotiff
+
+    out = []
+    for w in report.get("nesting", {}).get("windows", []):
+        if name is None or name in w["criteria"]:
+            values, grid = read_geotiff(Path(folder) / (w["size"] if name is None
+                                                         else w["criteria"][name]))
+        else:  # the field was saturated all over the window, and left out of it
+            _, grid = read_geotiff(Path(folder) / w["size"])
+            values = np.full(grid.shape, np.inf, np.float32)
+        out.append((values, grid, w["parent"]))
+    return out
