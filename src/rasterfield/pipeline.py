@@ -266,7 +266,8 @@ def _sample(a: np.ndarray, most: int = 4_000_000) -> np.ndarray:
     return a[::step, ::step]
 
 
-def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = True) -> dict:
+def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = True,
+          tiles: int | None = None, client=None, workers: int = 2) -> dict:
     """Compute the size field of ``config`` and write every output into ``out_dir``.
 
     Outputs (:func:`rasterfield.layout.build_files`): ``size.tif``, ``fields/<name>.tif``,
@@ -277,12 +278,22 @@ def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = Tru
     compare files that depended on it) are removed, files rasterfield did not write stay, and a
     failed or killed build leaves the folder as it was.
 
+    With ``tiles`` (a tile side in cells) the grid is computed tile by tile on a
+    dask.distributed cluster, ``client`` or a LocalCluster of ``workers`` processes
+    (:func:`rasterfield.tiles.write_tiled_build`), with the same outputs and commit.
+
     Returns the report that is written to ``build.json``.
     """
     from rasterfield.transaction import writing
 
     with writing(out_dir, owns=layout.is_build_output) as stage:
-        report = write_build(config, stage, pos_tolerance, plot)
+        if tiles:
+            from rasterfield.tiles import write_tiled_build
+
+            report = write_tiled_build(config, stage, tiles, client=client, workers=workers,
+                                       pos_tolerance=pos_tolerance, plot=plot)
+        else:
+            report = write_build(config, stage, pos_tolerance, plot)
     return report
 
 

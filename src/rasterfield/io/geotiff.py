@@ -10,6 +10,7 @@ sizes are small.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 from pathlib import Path
@@ -200,3 +201,132 @@ def _halve(values, land):
     sea = [np.where(q, np.float32(np.inf), x) for q, x in zip(lq, quads)]
     sea_min = np.minimum(np.minimum(sea[0], sea[1]), np.minimum(sea[2], sea[3]))
     return np.where(all_land, every, sea_min), all_land
+
+
+class GeoTiffStream:
+    """A GeoTIFF written window by window (tiled builds): open with :func:`geotiff_stream`,
+    :meth:`write` every cell once; the whole grid is never held in memory."""
+
+    def __init__(self, dst, grid: Grid, path, land: bool):
+        self._dst, self.grid, self.path, self._land = dst, grid, Path(path), land
+        self.written = 0
+
+    def write(self, box, values: np.ndarray, land: np.ndarray | None = None) -> None:
+        """Write ``values`` (shape ``box.shape``) and, when the stream has a land mask, ``land``
+        (bool, True = land, same shape) at the cells ``box`` (a
+        :class:`rasterfield.grid.Box` inside the grid)."""
+        if (box & self.grid.box) != box or values.shape != box.shape:
+            raise ValueError(f"{self.path}: window {box} of shape {values.shape} is not inside "
+                             f"the grid {self.grid.shape}")
+        if self._land and (land is None or land.shape != box.shape):
+            raise ValueError(f"{self.path}: window {box} needs a land mask of its shape")
+        w = Window(box.col0, box.row0, box.shape[1], box.shape[0])
+        self._dst.write(np.ascontiguousarray(values, dtype=np.float32), 1, window=w)
+        if self._land:
+            self._dst.write_mask((~np.asarray(land, bool)).view(np.uint8) * np.uint8(255),
+                                 window=w)
+        self.written += box.size
+
+
+@contextlib.contextmanager
+def geotiff_stream(path, grid: Grid, description: str = "", *, units: str | None = None,
+                   land: bool = False, overviews_above: int = 2048):
+    """Open ``path`` as a :class:`GeoTiffStream`: the file :func:`write_geotiff` writes (tiled,
+    DEFLATE, the band description and units, a land mask when ``land``, minimum overviews on
+    grids larger than ``overviews_above`` a side), written window by window.
+
+    On leaving the block the overviews are built from the file itself, a band of rows at a
+    time, and the file is renamed into place, if every cell was written exactly once (else
+    ValueError) and nothing failed (then no file is left). Raises ``OSError`` (ENOSPC, naming
+    ``path``) when the device fills up.
+    """
+    units = units or grid.crs.linear_units or "CRS units"
+    tiled = grid.nx >= _TILE and grid.ny >= _TILE
+    profile = dict(driver="GTiff", width=grid.nx, height=grid.ny, count=1, dtype="float32",
+                   crs=grid.crs, transform=grid.transform, compress="deflate", predictor=3,
+                   zlevel=1, tiled=tiled, blockxsize=_TILE, blockysize=_TILE,
+                   BIGTIFF="IF_SAFER")
+    factors = _overview_factors(grid.shape) if max(grid.shape) > overviews_above else []
+    with atomic_path(path) as tmp, disk_full_errors(path):
+        with rasterio.open(tmp, "w", **profile) as dst:
+            dst.units = (units,)
+            dst.update_tags(1, units=units)
+            dst.set_band_description(1, f"{description} ({units})" if description else units)
+            if land:
+                # the mask band must exist before the overviews, for GDAL to give it overviews
+                for r in range(0, grid.ny, _ROWS):
+                    n = min(_ROWS, grid.ny - r)
+                    dst.write_mask(np.full((n, grid.nx), 255, np.uint8),
+                                   window=Window(0, r, grid.nx, n))
+            if factors:
+                dst.build_overviews(factors, Resampling.nearest)  # placeholders, filled below
+            stream = GeoTiffStream(dst, grid, path, land)
+            yield stream
+        if stream.written != grid.size:
+            raise ValueError(f"{path}: {stream.written:,} cells written, the grid has "
+                             f"{grid.size:,}: tiles overlap or are missing")
+        if factors:
+            _stream_min_overviews(tmp, grid.shape, land, factors)
+        if is_disk_full(path):
+            raise disk_full_error(path)
+
+
+def _stream_min_overviews(tmp, shape, land: bool, factors) -> None:
+    """Fill the overviews of ``tmp`` as :func:`_write_min_overviews` does, each level from the
+    one before read back from the file by bands of rows (a minimum of minima is the minimum),
+    so memory stays at a band of the full-resolution grid."""
+    wanted = {(math.ceil(shape[0] / f), math.ceil(shape[1] / f)): f for f in factors}
+    data_dirs, mask_dirs = {1: 1}, {1: 1}
+    with warnings.catch_warnings():
+        # an overview directory carries no georeferencing of its own
+        warnings.simplefilter("ignore", NotGeoreferencedWarning)
+        k = 2
+        while True:
+            try:
+                with rasterio.open(f"GTIFF_DIR:{k}:{tmp}") as d:
+                    dshape, dtype = d.shape, d.dtypes[0]
+            except RasterioIOError:
+                break
+            if dshape in wanted:
+                (data_dirs if dtype == "float32" else mask_dirs)[wanted[dshape]] = k
+            k += 1
+        missing = [f for f in factors if f not in data_dirs or (land and f not in mask_dirs)]
+        if missing:
+            raise RuntimeError(f"{tmp}: GDAL wrote no overview directory for factors {missing}")
+        previous = 1
+        for f in factors:
+            # one handle in update mode at a time: two would overwrite each other's appended
+            # blocks; the values first (they need the mask one level up), then the mask
+            for part in ("values", "mask") if land else ("values",):
+                _halve_level(tmp, previous, f, data_dirs, mask_dirs if land else None, part)
+            previous = f
+
+
+def _halve_level(tmp, previous, f, data_dirs, mask_dirs, part) -> None:
+    """Write overview ``f``'s values (``part = "values"``) or mask (``"mask"``) from level
+    ``previous`` (1: the full-resolution image), by bands of rows."""
+    def at(level, dirs):
+        return tmp if level == 1 else f"GTIFF_DIR:{dirs[level]}:{tmp}"
+
+    target = data_dirs[f] if part == "values" else mask_dirs[f]
+    with contextlib.ExitStack() as stack:
+        src = stack.enter_context(rasterio.open(at(previous, data_dirs)))
+        msrc = None
+        if mask_dirs is not None:
+            msrc = src if previous == 1 else stack.enter_context(
+                rasterio.open(at(previous, mask_dirs)))
+        dst = stack.enter_context(rasterio.open(f"GTIFF_DIR:{target}:{tmp}", "r+"))
+        for r in range(0, src.height, _ROWS):  # _ROWS is even: bands halve exactly
+            w = Window(0, r, src.width, min(_ROWS, src.height - r))
+            is_land = None
+            if msrc is not None:
+                # the full image's mask is its internal mask band, an overview's mask a
+                # directory of its own
+                m = msrc.read_masks(1, window=w) if previous == 1 else msrc.read(1, window=w)
+                is_land = m == 0
+            if part == "values":
+                low, _ = _halve(src.read(1, window=w), is_land)
+            else:
+                low = ~_halve(np.zeros(is_land.shape, np.float32), is_land)[1]
+                low = low.view(np.uint8) * np.uint8(255)
+            dst.write(low, 1, window=Window(0, r // 2, low.shape[1], low.shape[0]))

@@ -27,11 +27,13 @@ File layout (gmsh ``PViewDataList::readPOS``, format 1.3, binary)::
 
 from __future__ import annotations
 
+import contextlib
 import math
 from pathlib import Path
 
 import numpy as np
 
+from rasterfield.grid import Box
 from rasterfield.io._atomic import atomic_path
 from rasterfield.io._diskfull import disk_full_errors
 from rasterfield.io.structured import check_sizes
@@ -271,3 +273,107 @@ def _quad_records(nodes, x, y, r0, r1, c0, c1):
     rec[:, 14] = nodes[r0, c1]
     rec[:, 15] = nodes[r0, c0]
     return rec
+
+
+def tile_quads(values, grid, box, tolerance=0.01) -> tuple[np.ndarray, float]:
+    """The SQ records of one tile of an adaptive view, for :func:`pos_stream`: a quadtree of
+    its own whose quadrangles never cross the tile's seams.
+
+    The lattice of the whole view (cell centres padded by one node on the grid's edges, as
+    :func:`write_pos` builds it) is cut along the tiles: a tile owns the lattice cells whose
+    north-west node is one of its centres, or one of the padding nodes along its northern or
+    western grid edge, so that the tiles of a partition of the grid own every lattice cell
+    once, and the view covers ``grid.bounds`` as :func:`write_pos` does.
+
+    Parameters
+    ----------
+    values : ndarray, shape ``(rows, cols)``
+        Sizes (CRS units, finite and > 0) on the cells ``box.row0 .. min(box.row1 + 1, ny)``,
+        ``box.col0 .. min(box.col1 + 1, nx)``: the tile and the first row south and column east
+        of it, where the grid has them (the far nodes of the lattice cells across its seams).
+    grid : rasterfield.grid.Grid
+        The whole grid.
+    box : rasterfield.grid.Box
+        The tile, in ``grid``'s cell indices.
+    tolerance : float, optional
+        Largest relative error at any node of a merged block (see :func:`write_pos`).
+
+    Returns
+    -------
+    records : ndarray of float64, shape ``(n, 16)``
+        x[4], y[4], z[4], v[4] per quadrangle.
+    max_rel_error : float
+        Largest ``|interpolated - value| / value`` over the tile's lattice nodes.
+    """
+    ny, nx = grid.shape
+    r1, c1 = min(box.row1 + 1, ny), min(box.col1 + 1, nx)
+    if values.shape != (r1 - box.row0, c1 - box.col0):
+        raise ValueError(f"tile {box}: values of shape {values.shape}, expected "
+                         f"{(r1 - box.row0, c1 - box.col0)} (the tile, one row south and one "
+                         "column east)")
+    check_sizes(values, grid.window(Box(box.row0, r1, box.col0, c1)),
+                "gmsh's PostView field crops sizes <= 0 and NaN or infinite sizes break sizing")
+    xmin, ymin, xmax, ymax = grid.bounds
+    r = grid.resolution
+    # the same expressions as Grid.x / Grid.y of the whole grid, so seams match bit for bit
+    x = xmin + (np.arange(box.col0, c1) + 0.5) * r
+    y = ymax - (np.arange(box.row0, r1) + 0.5) * r
+    pad = ((int(box.row0 == 0), int(box.row1 == ny)), (int(box.col0 == 0), int(box.col1 == nx)))
+    nodes = np.pad(values.astype(np.float64, copy=False), pad, mode="edge")
+    x = np.concatenate(([xmin] if pad[1][0] else [], x, [xmax] if pad[1][1] else []))
+    y = np.concatenate(([ymax] if pad[0][0] else [], y, [ymin] if pad[0][1] else []))
+    r0q, r1q, c0q, c1q, max_err = _quadtree(nodes, x, y, float(tolerance))
+    return _quad_records(nodes, x, y, r0q, r1q, c0q, c1q), max_err
+
+
+class PosStream:
+    """An adaptive .pos view written tile by tile: open with :func:`pos_stream`, :meth:`write`
+    the records of every tile (:func:`tile_quads`)."""
+
+    def __init__(self, f, path):
+        self._f, self.path = f, Path(path)
+        self.count = 0
+        self.max_rel_error = 0.0
+
+    def write(self, records: np.ndarray, max_rel_error: float = 0.0) -> None:
+        """Append SQ records (float64, shape ``(n, 16)``) and count their error."""
+        if records.ndim != 2 or records.shape[1] != _DOUBLES_PER_SQ:
+            raise ValueError(f"{self.path}: SQ records must have shape (n, 16), got "
+                             f"{records.shape}")
+        if self.count + len(records) > _MAX_SQ:
+            raise ValueError(f"{self.path}: more than {_MAX_SQ:,} quadrangles, more than gmsh "
+                             "reads in one view; use a larger tolerance or a coarser grid")
+        np.ascontiguousarray(records, dtype="<f8").tofile(self._f)
+        self.count += len(records)
+        self.max_rel_error = max(self.max_rel_error, float(max_rel_error))
+
+
+# The SQ count is written when the last tile is in: reserve room for it, space-padded (gmsh
+# reads the counts with fscanf("%d"), which skips white space).
+_COUNT_WIDTH = len(str(_MAX_SQ))
+
+
+@contextlib.contextmanager
+def pos_stream(path, name="size"):
+    """Open ``path`` as a :class:`PosStream`; on leaving the block the SQ count is written into
+    the header and the file renamed into place (no file is left when the block fails).
+
+    The file is what :func:`write_pos` writes, except that the SQ count in the header is padded
+    with spaces to a fixed width.
+    """
+    stored_name = _view_name(name)
+    counts = ["0"] * 28
+    counts[_SQ_COUNT_INDEX] = " " * _COUNT_WIDTH
+    head = f"$PostFormat\n1.3 1 8\n$EndPostFormat\n$View\n{stored_name} 1 "
+    at = len(head) + sum(len(c) + 1 for c in counts[:_SQ_COUNT_INDEX])
+    header = (head + " ".join(counts) + "\n").encode("ascii")
+    with atomic_path(path) as tmp, disk_full_errors(path):
+        with open(tmp, "wb") as f:
+            f.write(header)
+            np.array([1], dtype="<i4").tofile(f)
+            np.array([0.0], dtype="<f8").tofile(f)
+            stream = PosStream(f, path)
+            yield stream
+            f.write(b"\n$EndView\n")
+            f.seek(at)
+            f.write(str(stream.count).rjust(_COUNT_WIDTH).encode("ascii"))

@@ -14,6 +14,8 @@ the last row and column of nodes as outside.
 
 from __future__ import annotations
 
+import contextlib
+import os
 from pathlib import Path
 
 import numpy as np
@@ -161,3 +163,66 @@ def check_sizes(values: np.ndarray, grid, why: str) -> None:
     raise ValueError(
         f"mesh sizes must be finite and > 0, but {n_nan:,} cells are NaN, {n_inf:,} infinite and "
         f"{n_nonpos:,} <= 0 (of {values.size:,}); {why}")
+
+
+class StructuredStream:
+    """A Structured-field file written window by window (tiled builds), never holding the
+    whole grid: open with :func:`structured_stream`, :meth:`write` every cell once.
+
+    The file order has x slowest, so a window of rows ``r0..r1`` and columns ``c0..c1`` is
+    ``c1 - c0`` runs of ``r1 - r0`` nodes, one per column, each at its own offset: written with
+    ``os.pwrite`` into a file of the final length allocated up front.
+    """
+
+    def __init__(self, fd: int, grid, path):
+        self._fd, self.grid, self.path = fd, grid, Path(path)
+        self.written = 0
+
+    def write(self, box, values) -> None:
+        """Write ``values`` (shape ``box.shape``, finite sizes > 0, row 0 north) at the cells
+        ``box`` (a :class:`rasterfield.grid.Box` inside the grid)."""
+        g = self.grid
+        if (box & g.box) != box or values.shape != box.shape:
+            raise ValueError(f"{self.path}: window {box} of shape {values.shape} is not inside "
+                             f"the grid {g.shape}")
+        check_sizes(values, g.window(box), "gmsh's Structured field does not crop them and "
+                                           "breaks sizing silently")
+        # node (ix, iy) is at ix * ny + iy, iy counted northwards from the southern row
+        columns = np.ascontiguousarray(values[::-1].T, dtype="<f8")
+        iy0 = g.ny - box.row1
+        for k, ix in enumerate(range(box.col0, box.col1)):
+            os.pwrite(self._fd, columns[k].tobytes(), _HEADER.itemsize + 8 * (ix * g.ny + iy0))
+        self.written += box.size
+
+
+@contextlib.contextmanager
+def structured_stream(path, grid):
+    """Open ``path`` as a :class:`StructuredStream` for ``grid``; on leaving the block the file
+    is renamed into place, if every cell was written exactly once (else ValueError) and nothing
+    failed (then no file is left).
+
+    Raises ValueError for grids with more nodes than gmsh can count, and ``OSError`` (ENOSPC,
+    naming ``path``) when the device fills up.
+    """
+    if grid.size > _MAX_NODES:
+        raise ValueError(f"a Structured field holds at most {_MAX_NODES:,} nodes (gmsh counts "
+                         f"them in a C int), the grid has {grid.size:,}")
+    xmin, ymin, _, _ = grid.bounds
+    res = grid.resolution
+    header = np.zeros(1, dtype=_HEADER)
+    header["origin"] = (xmin + res / 2, ymin + res / 2, 0.0)
+    header["spacing"] = (res, res, 1.0)
+    header["counts"] = (grid.nx, grid.ny, 1)
+    with atomic_path(path) as tmp, disk_full_errors(path):
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            os.pwrite(fd, header.tobytes(), 0)
+            # allocate now, so a full device fails here rather than after the grid is computed
+            os.posix_fallocate(fd, 0, _HEADER.itemsize + 8 * grid.size)
+            stream = StructuredStream(fd, grid, path)
+            yield stream
+        finally:
+            os.close(fd)
+        if stream.written != grid.size:
+            raise ValueError(f"{path}: {stream.written:,} cells written, the grid has "
+                             f"{grid.size:,}: tiles overlap or are missing")
