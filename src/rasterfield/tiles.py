@@ -494,7 +494,8 @@ class _Stats:
             s = self.fields[f["name"]]
             s["size_min"] = min(s["size_min"], f["size_min"])
             s["size_max"] = max(s["size_max"], f["size_max"])
-            s["criterion_min"] = min(s["criterion_min"], f["criterion_min"])
+            # NaN (no constraint, e.g. on land) propagates, as np.min does in one process
+            s["criterion_min"] = float(np.minimum(s["criterion_min"], f["criterion_min"]))
             s["samples"].append(f["sample"])
             s["work_cells"] += f["work_cells"]
         if self.plot is not None:

@@ -1,0 +1,289 @@
+"""Tiled builds on dask.distributed (issue 15) give the outputs of the one-process build.
+
+The reference is the one-process build of the same config (itself checked against brute force
+and closed forms by the other test modules): size.tif, fields/ and criteria/ must agree to the
+last bit, with their land masks, on scenes whose coastlines cross the tile seams and whose field
+windows span many tiles, with gradation reaching across several tiles, and with bathymetry
+fields whose stencils straddle seams. size.pos is checked by gmsh reading it and against the
+bilinear interpolation of the size grid between cell centres. All on one LocalCluster of two
+worker processes.
+"""
+
+import json
+import os
+import re
+
+import numpy as np
+import pytest
+import rasterio
+import shapely
+from rasterio.transform import from_origin
+
+import rasterfield as rf
+from rasterfield.config import load_config
+from rasterfield.grid import Box, Grid
+from rasterfield.io.geotiff import geotiff_stream, write_geotiff
+from rasterfield.io.pos import pos_stream, tile_quads
+from rasterfield.io.structured import read_structured, structured_stream, write_structured
+from rasterfield.tiles import TileError, gradation_halo, tile_boxes
+
+from conftest import write_coast, write_config
+from test_pos import max_rel_error_of_quads, quads_read_by_gmsh
+from test_windows import GRID, RES, fields_for, random_scene
+
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture(scope="module")
+def client():
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as cluster, \
+            distributed.Client(cluster) as c:
+        yield c
+
+
+def read_tif(path):
+    with rasterio.open(path) as src:
+        return src.read(1), src.read_masks(1)
+
+
+def assert_same_build(one, tiled, out_one, out_tiled):
+    """Every GeoTIFF equal with its mask, size.structured equal, the report's numbers equal."""
+    tifs = [f for f in one["manifest"] if f.endswith(".tif")]
+    assert sorted(tifs) == sorted(f for f in tiled["manifest"] if f.endswith(".tif"))
+    for f in tifs:
+        (a, ma), (b, mb) = read_tif(out_one / f), read_tif(out_tiled / f)
+        np.testing.assert_array_equal(a, b, err_msg=f)
+        np.testing.assert_array_equal(ma, mb, err_msg=f"mask of {f}")
+    sa, oa, da = read_structured(out_one / "size.structured")
+    sb, ob, db = read_structured(out_tiled / "size.structured")
+    np.testing.assert_array_equal(sa, sb)
+    np.testing.assert_array_equal(oa, ob)
+    np.testing.assert_array_equal(da, db)
+    assert one["size"] == tiled["size"]
+    for a, b in zip(one["fields"], tiled["fields"]):
+        for k in ("name", "size_min", "size_median", "size_max", "criterion_min"):
+            assert a[k] == b[k] or (np.isnan(a[k]) and np.isnan(b[k])), (a["name"], k)
+
+
+def scene(tmp_path, seed, size=None):
+    rng = np.random.default_rng(seed)
+    geoms, names = random_scene(rng)
+    write_coast(tmp_path / "coast.gpkg", geoms, names)
+    sets, fields = fields_for(names, rng)
+    return load_config(write_config(tmp_path / "c.toml", GRID, {"path": "coast.gpkg",
+                                                               "id": "name"}, sets, fields,
+                                    size=size)), geoms
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_tiled_build_equals_one_process_build_where_coastlines_cross_seams(
+        tmp_path, client, session, seed):
+    side = 16
+    cfg, geoms = scene(tmp_path, seed)
+    one = rf.build(cfg, tmp_path / "one")
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=side, client=client)
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    # not vacuous: coastlines cross seams, and a field's window spans many tiles
+    grid = Grid.from_bounds(GRID["bounds"], RES, GRID["crs"])
+    seams = shapely.multilinestrings(
+        [[(x, -1e6), (x, 1e6)] for x in np.arange(side, grid.nx, side) * RES]
+        + [[(-1e6, y), (1e6, y)] for y in grid.bounds[3] - np.arange(side, grid.ny, side) * RES])
+    assert sum(shapely.intersects(g.boundary if g.geom_type == "Polygon" else g, seams)
+               for g in geoms) >= 2
+    windows = [f["window"]["cells"] for f in one["fields"] if f.get("window")]
+    assert max(windows) >= 6 * side * side
+    # the report: tiles, workers, per-tile time and peak memory
+    t = tiled["tiles"]
+    assert t["count"] == len(tile_boxes(grid, side)) == 20 and tiled["workers"] == 2
+    assert 0 < t["seconds"]["median"] <= t["seconds"]["largest"]
+    assert 0 < t["peak_memory_bytes"]["median"] <= t["peak_memory_bytes"]["largest"]
+    assert json.loads((tmp_path / "tiled" / "build.json").read_text())["tiles"] == t
+    # size.pos: gmsh reads every quadrangle; they tile the grid's bounds exactly once and stay
+    # within the tolerance of the bilinear interpolation between cell centres
+    import gmsh
+
+    gmsh.merge(str(tmp_path / "tiled" / "size.pos"))
+    quads = quads_read_by_gmsh(gmsh.view.getTags()[-1])
+    assert len(quads) == tiled["pos"]["cells"]
+    area = ((quads[:, 0:4].max(1) - quads[:, 0:4].min(1))
+            * (quads[:, 4:8].max(1) - quads[:, 4:8].min(1))).sum()
+    xmin, ymin, xmax, ymax = grid.bounds
+    assert area == pytest.approx((xmax - xmin) * (ymax - ymin), rel=1e-12)
+    size, _ = read_tif(tmp_path / "tiled" / "size.tif")
+    worst = max_rel_error_of_quads(quads, size.astype(np.float64), grid)
+    assert worst <= 0.01 + 1e-9
+    assert worst == pytest.approx(tiled["pos"]["max_rel_error"], abs=1e-7)
+
+
+def test_gradation_is_exact_across_seams_and_reaches_over_several_tiles(tmp_path, client):
+    rate, side = 0.15, 8
+    cfg, _ = scene(tmp_path, 1, size={"gradation": rate})
+    grid = Grid.from_bounds(GRID["bounds"], RES, GRID["crs"])
+    assert gradation_halo(cfg, grid) > 3 * side
+    one = rf.build(cfg, tmp_path / "one", plot=False)
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=side, client=client, plot=False)
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    size, _ = read_tif(tmp_path / "tiled" / "size.tif")
+    ungraded = np.min([read_tif(tmp_path / "tiled" / f"fields/{f.name}.tif")[0]
+                       for f in cfg.fields], axis=0)
+    ungraded = np.maximum(ungraded, cfg.size.floor or RES / 10)
+    changed = size < ungraded
+    assert changed.sum() > 0.1 * size.size  # gradation acts, on many tiles
+    assert len({(r // side, c // side) for r, c in zip(*np.nonzero(changed))}) > 10
+    # and limits the growth across every seam too (the chamfer steps are exact along axes)
+    step = rate * RES * (1 + 1e-5)
+    assert np.abs(np.diff(size, axis=1)).max() <= step
+    assert np.abs(np.diff(size, axis=0)).max() <= step
+
+
+def write_dem(path, depth, res):
+    ny, nx = depth.shape
+    with rasterio.open(path, "w", driver="GTiff", width=nx, height=ny, count=1,
+                       dtype="float32", crs="EPSG:32634",
+                       transform=from_origin(0.0, ny * res, res, res)) as dst:
+        dst.write(depth.astype(np.float32), 1)
+
+
+def bathymetry_config(tmp_path, dem):
+    res, nx, ny = 50.0, 70, 45
+    grid = {"crs": "EPSG:32634", "bounds": [0.0, 0.0, nx * res, ny * res], "resolution": res}
+    ramp = {"f_min": 0.0, "f_max": 5000.0, "size_min": 100.0, "size_max": 5000.0}
+    fields = [{"name": "waves", "criterion": "wavelength", "lambda_min": 10000.0, "n": 20,
+               "h_ref": 100.0, **ramp},
+              {"name": "slope", "criterion": "hessian", "h_ref": 100.0, "sigma": 120.0,
+               **ramp}]
+    return load_config(write_config(tmp_path / "b.toml", grid, fields=fields,
+                                    extra=f'\n[bathymetry]\npath = "{dem}"\n'))
+
+
+def bumpy_sea_bed(ny, nx, res):
+    y, x = np.mgrid[0:ny, 0:nx] * res
+    depth = 20.0 + 60.0 * np.exp(-((x - 1700) ** 2 + (y - 1100) ** 2) / 6e5) + x / 100.0
+    depth[:, :6] = -2.0  # land: no data for the Hessian next to it
+    return depth
+
+
+def test_bathymetry_fields_with_stencils_across_seams_equal_the_one_process_build(
+        tmp_path, client):
+    write_dem(tmp_path / "dem.tif", bumpy_sea_bed(45, 70, 50.0), 50.0)
+    cfg = bathymetry_config(tmp_path, "dem.tif")
+    one = rf.build(cfg, tmp_path / "one", plot=False)
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=16, client=client, plot=False)
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    slope, _ = read_tif(tmp_path / "one" / "criteria" / "slope.tif")
+    assert np.isfinite(slope).sum() > 0.5 * slope.size  # the Hessian acts near the seams
+
+
+def test_a_tile_with_bad_input_fails_the_build_naming_its_bounds(tmp_path, client):
+    # a DEM that covers only the western 30 columns: the tiles east of it cannot be computed
+    write_dem(tmp_path / "full.tif", bumpy_sea_bed(45, 70, 50.0), 50.0)
+    write_dem(tmp_path / "west.tif", bumpy_sea_bed(45, 30, 50.0), 50.0)
+    out = tmp_path / "out"
+    before = rf.build(bathymetry_config(tmp_path, "full.tif"), out, plot=False)
+    files = {f: (out / f).read_bytes() for f in [*before["manifest"], "build.json"]}
+    with pytest.raises(TileError, match="does not cover the grid") as info:
+        rf.build(bathymetry_config(tmp_path, "west.tif"), out, tiles=16, client=client)
+    m = re.search(r"tile \d+ \(rows (\d+):(\d+), columns (\d+):(\d+); bounds \[([^\]]+)\]\)",
+                  str(info.value))
+    assert m, str(info.value)
+    c0, c1 = int(m[3]), int(m[4])
+    xmin, ymin, xmax, ymax = (float(v) for v in m[5].split(","))
+    assert c1 > 30 and (xmin, xmax) == (c0 * 50.0, c1 * 50.0)
+    assert (ymax - ymin) == (int(m[2]) - int(m[1])) * 50.0
+    # the commit is one step: the previous build is there, whole
+    assert {f: (out / f).read_bytes() for f in files} == files
+    assert sorted(p.name for p in out.iterdir()) == sorted({f.split("/")[0] for f in files})
+
+
+class KillOnce(distributed.WorkerPlugin):
+    """Kills the worker process running the first tile it sees (once across the cluster: a
+    marker file records it)."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def transition(self, key, start, finish, **kwargs):
+        if finish == "executing" and "rasterfield-tile" in str(key):
+            try:
+                fd = os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                return
+            os.write(fd, str(key).encode())
+            os.close(fd)
+            os._exit(1)
+
+
+def test_a_killed_worker_has_its_tiles_rerun(tmp_path, client):
+    cfg, _ = scene(tmp_path, 2)
+    one = rf.build(cfg, tmp_path / "one", plot=False)
+    marker = tmp_path / "killed"
+    client.register_plugin(KillOnce(marker), name="kill-once")
+    try:
+        tiled = rf.build(cfg, tmp_path / "tiled", tiles=20, client=client, plot=False)
+    finally:
+        client.unregister_worker_plugin("kill-once")
+    assert marker.exists()  # a worker did die, running a tile
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    client.wait_for_workers(2, timeout=60)
+
+
+def test_geotiff_stream_writes_the_one_process_file_overviews_and_masks_included(tmp_path):
+    g = Grid(0.0, 3000.0, 1.0, (1100, 1300), "EPSG:32634")
+    rng = np.random.default_rng(0)
+    values = rng.uniform(1, 100, g.shape).astype(np.float32)
+    land = rng.uniform(size=g.shape) < 0.3
+    land[:300, :500] = True
+    write_geotiff(tmp_path / "one.tif", values, g, "size", land=land, overviews_above=256)
+    with geotiff_stream(tmp_path / "tiled.tif", g, "size", land=True,
+                        overviews_above=256) as s:
+        for b in tile_boxes(g, 300)[::-1]:
+            s.write(b, values[g.box.slices(b)], land[g.box.slices(b)])
+    with rasterio.open(tmp_path / "one.tif") as a, rasterio.open(tmp_path / "tiled.tif") as b:
+        assert a.profile == b.profile and a.descriptions == b.descriptions
+        assert a.overviews(1) == b.overviews(1) == [2, 4, 8]
+    for k in range(1, 8):  # every image file directory: the image, overviews, their masks
+        with rasterio.open(f"GTIFF_DIR:{k}:{tmp_path / 'one.tif'}") as a, \
+                rasterio.open(f"GTIFF_DIR:{k}:{tmp_path / 'tiled.tif'}") as b:
+            np.testing.assert_array_equal(a.read(), b.read(), err_msg=f"directory {k}")
+
+
+def test_streams_missing_a_tile_raise_and_leave_no_file(tmp_path):
+    g = Grid(0.0, 100.0, 1.0, (40, 50), "EPSG:32634")
+    boxes = tile_boxes(g, 16)
+    for name, opener in (("a.tif", lambda p: geotiff_stream(p, g)),
+                         ("a.structured", lambda p: structured_stream(p, g))):
+        with pytest.raises(ValueError, match="cells written"):
+            with opener(tmp_path / name) as s:
+                for b in boxes[:-1]:
+                    s.write(b, np.ones(b.shape, np.float32))
+        assert not list(tmp_path.iterdir())
+
+
+def test_structured_stream_equals_the_one_process_file(tmp_path):
+    g = Grid(10.0, 100.0, 2.0, (37, 53), "EPSG:32634")
+    values = np.random.default_rng(1).uniform(1, 5, g.shape).astype(np.float32)
+    write_structured(tmp_path / "one", values, g)
+    with structured_stream(tmp_path / "tiled", g) as s:
+        for b in tile_boxes(g, 10)[::-1]:
+            s.write(b, values[g.box.slices(b)])
+    assert (tmp_path / "one").read_bytes() == (tmp_path / "tiled").read_bytes()
+
+
+def test_pos_tiles_partition_the_lattice_and_gmsh_reads_the_stream(tmp_path, session):
+    import gmsh
+
+    g = Grid(0.0, 500.0, 10.0, (37, 45), "EPSG:32634")
+    y, x = np.mgrid[0:g.ny, 0:g.nx]
+    values = (50.0 + 30.0 * np.sin(x / 7.0) * np.cos(y / 5.0)).astype(np.float32)
+    with pos_stream(tmp_path / "v.pos") as s:
+        for b in tile_boxes(g, 16):
+            ext = Box(b.row0, min(b.row1 + 1, g.ny), b.col0, min(b.col1 + 1, g.nx))
+            s.write(*tile_quads(values[g.box.slices(ext)], g, b, 0.01))
+    gmsh.merge(str(tmp_path / "v.pos"))
+    quads = quads_read_by_gmsh(gmsh.view.getTags()[-1])
+    assert len(quads) == s.count
+    area = ((quads[:, 0:4].max(1) - quads[:, 0:4].min(1))
+            * (quads[:, 4:8].max(1) - quads[:, 4:8].min(1))).sum()
+    assert area == pytest.approx(450.0 * 370.0, rel=1e-12)
+    assert max_rel_error_of_quads(quads, values.astype(np.float64), g) <= 0.01 + 1e-9
