@@ -287,3 +287,20 @@ def test_pos_tiles_partition_the_lattice_and_gmsh_reads_the_stream(tmp_path, ses
             * (quads[:, 4:8].max(1) - quads[:, 4:8].min(1))).sum()
     assert area == pytest.approx(450.0 * 370.0, rel=1e-12)
     assert max_rel_error_of_quads(quads, values.astype(np.float64), g) <= 0.01 + 1e-9
+
+
+def test_outputs_writes_only_what_is_asked_and_the_same_numbers(tmp_path, client):
+    from rasterfield.tiles import write_tiled_build
+
+    cfg, _ = scene(tmp_path, 4)
+    one = rf.build(cfg, tmp_path / "one", plot=False)
+    (tmp_path / "tiled").mkdir()
+    tiled = write_tiled_build(cfg, tmp_path / "tiled", 24, client=client,
+                              outputs=["size.tif"])
+    assert sorted(p.name for p in (tmp_path / "tiled").iterdir()) == ["build.json", "size.tif"]
+    assert list(tiled["manifest"]) == ["size.tif"] and tiled["pos"] is None
+    np.testing.assert_array_equal(read_tif(tmp_path / "one" / "size.tif")[0],
+                                  read_tif(tmp_path / "tiled" / "size.tif")[0])
+    assert one["size"] == tiled["size"]
+    with pytest.raises(ValueError, match=r"outputs \['size.tiff'\]"):
+        write_tiled_build(cfg, tmp_path / "tiled", 24, client=client, outputs=["size.tiff"])

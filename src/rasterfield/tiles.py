@@ -62,6 +62,10 @@ log = logging.getLogger(__name__)
 # lets a source beyond it tie with one inside.
 _GRADATION_SLACK = 2
 
+OUTPUTS = (layout.SIZE_TIF, layout.SIZE_STRUCTURED, layout.SIZE_POS, layout.SIZE_PNG,
+           layout.FIELDS_DIR, layout.CRITERIA_DIR)
+"""What :func:`write_tiled_build` can be asked to write (``outputs=``); build.json always."""
+
 # Cells of the median sample, as the one-process build takes it (pipeline._sample).
 _SAMPLE_CELLS = 4_000_000
 
@@ -211,6 +215,7 @@ class TileTask:
     pos_tolerance: float
     sample_step: int
     plot_step: int  # block of the size.png minimum, 0: no plot
+    outputs: frozenset = frozenset(OUTPUTS)  # what the client writes: the rest is not sent
 
 
 def compute_tile(task: TileTask) -> dict:
@@ -245,7 +250,9 @@ def compute_tile(task: TileTask) -> dict:
 
         def sink(result):
             f, s = result.criterion[inner], result.size[inner]
-            fields.append({"name": result.config.name, "criterion": f.copy(), "size": s.copy(),
+            fields.append({"name": result.config.name,
+                           "criterion": f.copy() if layout.CRITERIA_DIR in task.outputs else None,
+                           "size": s.copy() if layout.FIELDS_DIR in task.outputs else None,
                            "size_min": float(s.min()), "size_max": float(s.max()),
                            "criterion_min": float(f.min()), "sample": _sample(s, tile, task),
                            "work_cells": result.info["work_cells"]})
@@ -254,11 +261,13 @@ def compute_tile(task: TileTask) -> dict:
         land = None
         if inputs.coastlines is not None:
             land = land_mask(inputs.coastlines, inputs.grid)[inner]
-        from rasterfield.io.pos import tile_quads
+        pos = None
+        if layout.SIZE_POS in task.outputs:
+            from rasterfield.io.pos import tile_quads
 
-        pos_part = grown.slices(Box(tile.row0, min(tile.row1 + 1, grid.ny), tile.col0,
-                                    min(tile.col1 + 1, grid.nx)))
-        pos = tile_quads(sg.size[pos_part], grid, tile, task.pos_tolerance)
+            pos_part = grown.slices(Box(tile.row0, min(tile.row1 + 1, grid.ny), tile.col0,
+                                        min(tile.col1 + 1, grid.nx)))
+            pos = tile_quads(sg.size[pos_part], grid, tile, task.pos_tolerance)
         size = sg.size[inner].copy()
     except (ConfigError, GridError, CoastlineError, ValueError, OSError) as exc:
         raise TileError(f"{where}: {exc}") from exc
@@ -306,7 +315,8 @@ def _peak() -> int:
 
 
 def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: int = 2,
-                      pos_tolerance: float = 0.01, plot: bool = True) -> dict:
+                      pos_tolerance: float = 0.01, plot: bool = True,
+                      outputs=None) -> dict:
     """Compute the size field of ``config`` tile by tile on a dask.distributed cluster and
     write every build output into ``folder`` (a staging folder: the caller commits it), never
     holding the whole grid in this process; ``build.json`` last.
@@ -329,6 +339,11 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
     plot : bool
         Write size.png (the minimum of the same blocks the one-process plot shows; left out,
         with a note in the report, when the tile side is not a multiple of that block).
+    outputs : iterable of str, optional
+        Write only these of :data:`OUTPUTS` (file names, ``"fields"``, ``"criteria"``), when
+        the disk or the time is the limit; default all (``plot`` still decides size.png). The
+        manifest lists what was written; a build without size.pos, size.structured or the
+        criteria is not one ``mesh`` reuses.
 
     Returns the report written to ``build.json``: the one-process report's keys, with
     ``tiles`` (side, count, halo for gradation and stencils, per-tile seconds and peak memory: largest and
@@ -348,6 +363,11 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
 
     folder = Path(folder)
     t_start = time.perf_counter()
+    outputs = frozenset(OUTPUTS if outputs is None else outputs)
+    unknown = sorted(outputs - set(OUTPUTS))
+    if unknown:
+        raise ValueError(f"outputs {unknown}: not build outputs; choose from {list(OUTPUTS)}")
+    plot = plot and layout.SIZE_PNG in outputs
     timings = Timings()
     grid = grid_of(config.grid)
     with timings.stage("read coastlines"):
@@ -373,21 +393,25 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         n_workers = len(info.get("workers", {}))
         if "dashboard" in info.get("services", {}):
             log.info("dask dashboard: %s", client.dashboard_link)
-        out = {
-            "size": stack.enter_context(geotiff_stream(folder / layout.SIZE_TIF, grid, "size",
-                                                       land=land)),
-            "structured": stack.enter_context(structured_stream(
-                folder / layout.SIZE_STRUCTURED, grid)),
-            "pos": stack.enter_context(pos_stream(folder / layout.SIZE_POS)),
-        }
+        out = {}
+        if layout.SIZE_TIF in outputs:
+            out["size"] = stack.enter_context(geotiff_stream(folder / layout.SIZE_TIF, grid,
+                                                             "size", land=land))
+        if layout.SIZE_STRUCTURED in outputs:
+            out["structured"] = stack.enter_context(structured_stream(
+                folder / layout.SIZE_STRUCTURED, grid))
+        if layout.SIZE_POS in outputs:
+            out["pos"] = stack.enter_context(pos_stream(folder / layout.SIZE_POS))
         for fc in config.fields:
-            out[("criterion", fc.name)] = stack.enter_context(geotiff_stream(
-                folder / layout.criterion_tif(fc.name), grid, f"criterion {fc.criterion}",
-                land=land))
-            out[("field", fc.name)] = stack.enter_context(geotiff_stream(
-                folder / layout.field_tif(fc.name), grid, "size", land=land))
-        tasks = [TileTask(config, i, b, g_halo, pos_tolerance, sample_step, plot_step)
-                 for i, b in enumerate(boxes)]
+            if layout.CRITERIA_DIR in outputs:
+                out[("criterion", fc.name)] = stack.enter_context(geotiff_stream(
+                    folder / layout.criterion_tif(fc.name), grid, f"criterion {fc.criterion}",
+                    land=land))
+            if layout.FIELDS_DIR in outputs:
+                out[("field", fc.name)] = stack.enter_context(geotiff_stream(
+                    folder / layout.field_tif(fc.name), grid, "size", land=land))
+        tasks = [TileTask(config, i, b, g_halo, pos_tolerance, sample_step, plot_step,
+                          outputs) for i, b in enumerate(boxes)]
         futures = client.map(compute_tile, tasks, pure=False,
                              key=[f"rasterfield-tile-{i}-{id(tasks):x}" for i in
                                   range(len(tasks))])
@@ -429,15 +453,17 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
                        "invalid_polygons": coast.invalid if coast else 0,
                        "skipped": skipped,
                        "sets": {k: int(v.size) for k, v in sets.items()}},
-        "pos": {"cells": out["pos"].count, "grid_cells": grid.size,
-                "max_rel_error": out["pos"].max_rel_error,
-                "bytes": (folder / layout.SIZE_POS).stat().st_size, "tolerance": pos_tolerance,
-                "quadtrees": "one per tile, none crossing a seam"},
+        "pos": ({"cells": out["pos"].count, "grid_cells": grid.size,
+                 "max_rel_error": out["pos"].max_rel_error,
+                 "bytes": (folder / layout.SIZE_POS).stat().st_size,
+                 "tolerance": pos_tolerance, "quadtrees": "one per tile, none crossing a seam"}
+                if "pos" in out else None),
         "tiles": {"side": int(tiles), "count": len(boxes), "halo_cells": g_halo,
                   "computed_cells": stats.computed_cells,
                   "seconds": _largest_median(stats.seconds),
                   "peak_memory_bytes": _largest_median(stats.peaks)},
         "workers": n_workers,
+        "outputs": sorted(outputs),
         **({"left_out": [plot_note]} if plot_note else {}),
         "timings_s": timings.stages,
         "peak_memory_after_stage_bytes": timings.peaks,
@@ -445,7 +471,8 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         "peak_memory_bytes": peak_memory(),
     }
     report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / grid.size
-    written = [f for f in layout.build_files(config, plot) if f != layout.BUILD_JSON]
+    written = [f for f in layout.build_files(config, plot) if f != layout.BUILD_JSON
+               and (f in outputs or f.split("/")[0] in outputs)]
     report["manifest"] = manifest(folder, written)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
@@ -454,12 +481,16 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
 def _write_tile(out: dict, r: dict) -> None:
     """Write one tile's arrays into the open output streams."""
     box, land = r["tile"], r["land"]
-    out["size"].write(box, r["size"], land)
-    out["structured"].write(box, r["size"])
-    out["pos"].write(*r["pos"])
+    if "size" in out:
+        out["size"].write(box, r["size"], land)
+    if "structured" in out:
+        out["structured"].write(box, r["size"])
+    if "pos" in out:
+        out["pos"].write(*r["pos"])
     for f in r["fields"]:
-        out[("criterion", f["name"])].write(box, f["criterion"], land)
-        out[("field", f["name"])].write(box, f["size"], land)
+        for kind, key in (("criterion", "criterion"), ("field", "size")):
+            if (kind, f["name"]) in out:
+                out[(kind, f["name"])].write(box, f[key], land)
 
 
 def _largest_median(values: list) -> dict:
