@@ -253,10 +253,9 @@ def test_streams_missing_a_tile_raise_and_leave_no_file(tmp_path):
     boxes = tile_boxes(g, 16)
     for name, opener in (("a.tif", lambda p: geotiff_stream(p, g)),
                          ("a.structured", lambda p: structured_stream(p, g))):
-        with pytest.raises(ValueError, match="cells written"):
-            with opener(tmp_path / name) as s:
-                for b in boxes[:-1]:
-                    s.write(b, np.ones(b.shape, np.float32))
+        with pytest.raises(ValueError, match="cells written"), opener(tmp_path / name) as s:
+            for b in boxes[:-1]:
+                s.write(b, np.ones(b.shape, np.float32))
         assert not list(tmp_path.iterdir())
 
 

@@ -33,8 +33,9 @@ import json
 import logging
 import math
 import time
+import uuid
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -179,8 +180,6 @@ def prepare_tile(config: Config, grid: Grid, box: Box) -> Inputs:
                 none[fc.name] = FieldWindow(EMPTY, EMPTY)
                 continue
         active.append(fc)
-    from dataclasses import replace
-
     planned = Inputs(replace(config, fields=tuple(active)), tile, inputs.work, halo, coast,
                      sets, {})
     windows, inputs.all_array = plan_windows(planned)
@@ -354,9 +353,6 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
     """
     from distributed import Client, LocalCluster, as_completed
 
-    from rasterfield.io.geotiff import geotiff_stream
-    from rasterfield.io.pos import pos_stream
-    from rasterfield.io.structured import structured_stream
     from rasterfield.progress import progress
     from rasterfield.sizefield import floor_of
     from rasterfield.transaction import manifest
@@ -385,53 +381,42 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
     land = coast is not None
     with ExitStack() as stack:
         if client is None:
-            cluster = stack.enter_context(LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True,
-                dashboard_address=":0"))
-            client = stack.enter_context(Client(cluster))
+            with timings.stage("start cluster"):
+                cluster = stack.enter_context(LocalCluster(
+                    n_workers=workers, threads_per_worker=1, processes=True,
+                    dashboard_address=":0"))
+                client = stack.enter_context(Client(cluster))
         info = client.scheduler_info()
         n_workers = len(info.get("workers", {}))
         if "dashboard" in info.get("services", {}):
             log.info("dask dashboard: %s", client.dashboard_link)
-        out = {}
-        if layout.SIZE_TIF in outputs:
-            out["size"] = stack.enter_context(geotiff_stream(folder / layout.SIZE_TIF, grid,
-                                                             "size", land=land))
-        if layout.SIZE_STRUCTURED in outputs:
-            out["structured"] = stack.enter_context(structured_stream(
-                folder / layout.SIZE_STRUCTURED, grid))
-        if layout.SIZE_POS in outputs:
-            out["pos"] = stack.enter_context(pos_stream(folder / layout.SIZE_POS))
-        for fc in config.fields:
-            if layout.CRITERIA_DIR in outputs:
-                out[("criterion", fc.name)] = stack.enter_context(geotiff_stream(
-                    folder / layout.criterion_tif(fc.name), grid, f"criterion {fc.criterion}",
-                    land=land))
-            if layout.FIELDS_DIR in outputs:
-                out[("field", fc.name)] = stack.enter_context(geotiff_stream(
-                    folder / layout.field_tif(fc.name), grid, "size", land=land))
-        tasks = [TileTask(config, i, b, g_halo, pos_tolerance, sample_step, plot_step,
-                          outputs) for i, b in enumerate(boxes)]
-        futures = client.map(compute_tile, tasks, pure=False,
-                             key=[f"rasterfield-tile-{i}-{id(tasks):x}" for i in
-                                  range(len(tasks))])
-        stats = _Stats(config, grid, plot_step)
-        with timings.stage("tiles"), progress(len(tasks), "tiles", unit="tiles") as bar:
-            try:
-                for future in as_completed(futures):
-                    r = future.result()
-                    future.release()
-                    _write_tile(out, r)
-                    stats.add(r)
-                    bar.update(1)
-            except BaseException:
-                client.cancel(futures)
-                raise
-        del futures
-    with timings.stage("finish"):
-        if plot:
-            from rasterfield.plot import plot_size, size_range_km
+        with ExitStack() as files:
+            with timings.stage("open outputs"):
+                out = _open_outputs(files, folder, config, grid, outputs, land)
+            tasks = [TileTask(config, i, b, g_halo, pos_tolerance, sample_step, plot_step,
+                              outputs) for i, b in enumerate(boxes)]
+            run = uuid.uuid4().hex[:12]  # keys of their own: no result of another build
+            futures = client.map(compute_tile, tasks, pure=False,
+                                 key=[f"rasterfield-tile-{i}-{run}" for i in range(len(tasks))])
+            stats = _Stats(config, grid, plot_step)
+            with timings.stage("tiles"), progress(len(tasks), "tiles", unit="tiles") as bar:
+                try:
+                    for future in as_completed(futures):
+                        r = future.result()
+                        future.release()
+                        _write_tile(out, r)
+                        stats.add(r)
+                        bar.update(1)
+                except BaseException:
+                    client.cancel(futures)
+                    raise
+            del futures
+            with timings.stage("overviews, close outputs"):
+                files.close()
+    if plot:
+        from rasterfield.plot import plot_size, size_range_km
 
+        with timings.stage("write size.png"):
             coarse = Grid(grid.xmin, grid.ymax, grid.resolution * plot_step,
                           stats.plot.shape, grid.crs)
             plot_size(folder / layout.SIZE_PNG, stats.plot, coarse, coast,
@@ -476,6 +461,34 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
     report["manifest"] = manifest(folder, written)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
+
+
+def _open_outputs(stack: ExitStack, folder: Path, config: Config, grid: Grid, outputs,
+                  land: bool) -> dict:
+    """The output streams of ``outputs``, entered on ``stack``: ``"size"``, ``"structured"``,
+    ``"pos"`` and ``("criterion" | "field", name)``."""
+    from rasterfield.io.geotiff import geotiff_stream
+    from rasterfield.io.pos import pos_stream
+    from rasterfield.io.structured import structured_stream
+
+    out = {}
+    if layout.SIZE_TIF in outputs:
+        out["size"] = stack.enter_context(geotiff_stream(folder / layout.SIZE_TIF, grid, "size",
+                                                         land=land))
+    if layout.SIZE_STRUCTURED in outputs:
+        out["structured"] = stack.enter_context(structured_stream(
+            folder / layout.SIZE_STRUCTURED, grid))
+    if layout.SIZE_POS in outputs:
+        out["pos"] = stack.enter_context(pos_stream(folder / layout.SIZE_POS))
+    for fc in config.fields:
+        if layout.CRITERIA_DIR in outputs:
+            out[("criterion", fc.name)] = stack.enter_context(geotiff_stream(
+                folder / layout.criterion_tif(fc.name), grid, f"criterion {fc.criterion}",
+                land=land))
+        if layout.FIELDS_DIR in outputs:
+            out[("field", fc.name)] = stack.enter_context(geotiff_stream(
+                folder / layout.field_tif(fc.name), grid, "size", land=land))
+    return out
 
 
 def _write_tile(out: dict, r: dict) -> None:
