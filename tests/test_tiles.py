@@ -303,3 +303,27 @@ def test_outputs_writes_only_what_is_asked_and_the_same_numbers(tmp_path, client
     assert one["size"] == tiled["size"]
     with pytest.raises(ValueError, match=r"outputs \['size.tiff'\]"):
         write_tiled_build(cfg, tmp_path / "tiled", 24, client=client, outputs=["size.tiff"])
+
+
+def test_tiles_out_of_reach_of_a_set_or_of_every_coastline_equal_the_one_process_build(
+        tmp_path, client):
+    # two islands in the north-west corner, a coast in the south-east one: most tiles have no
+    # coastline in reach; the strait's two shores are never both in reach of one tile
+    geoms = [shapely.Point(300, 5700).buffer(150), shapely.Point(700, 5600).buffer(120),
+             shapely.LineString([(7600, -100), (8100, 400)])]
+    names = ["a", "b", "se"]
+    write_coast(tmp_path / "coast.gpkg", geoms, names)
+    sets = {"nw": {"ids": ["a", "b"]}, "se": {"ids": ["se"]}}
+    ramp = {"f_min": 0.0, "size_min": 20.0, "size_max": 800.0}
+    fields = [{"name": "coast", "criterion": "proximity", "f_max": 600.0, **ramp},
+              {"name": "group", "criterion": "group", "set": "nw", "n": 2, "f_max": 300.0,
+               **ramp},
+              {"name": "strait", "criterion": "strait", "port": "nw", "starboard": "se",
+               "n": 2, "f_max": 500.0, **ramp}]
+    cfg = load_config(write_config(tmp_path / "c.toml", GRID, {"path": "coast.gpkg",
+                                                              "id": "name"}, sets, fields))
+    one = rf.build(cfg, tmp_path / "one", plot=False)
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=16, client=client, plot=False)
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    coast, _ = read_tif(tmp_path / "tiled" / "criteria" / "coast.tif")
+    assert (coast == 600.0).mean() > 0.8 and (coast < 600.0).any()
