@@ -327,3 +327,14 @@ def test_tiles_out_of_reach_of_a_set_or_of_every_coastline_equal_the_one_process
     assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
     coast, _ = read_tif(tmp_path / "tiled" / "criteria" / "coast.tif")
     assert (coast == 600.0).mean() > 0.8 and (coast < 600.0).any()
+
+
+def test_bad_tile_side_or_a_client_without_tiles_is_refused_before_any_work(tmp_path, client):
+    cfg, _ = scene(tmp_path, 5)
+    for tiles in (0, -16, 2.5):
+        with pytest.raises(ValueError, match=f"tiles must be a whole number of cells >= 1, "
+                                             f"got {tiles}"):
+            rf.build(cfg, tmp_path / "out", tiles=tiles, client=client)
+    with pytest.raises(ValueError, match="give tiles= too"):
+        rf.build(cfg, tmp_path / "out", client=client)
+    assert not (tmp_path / "out").exists()

@@ -286,8 +286,10 @@ def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = Tru
     """
     from rasterfield.transaction import writing
 
+    if client is not None and tiles is None:
+        raise ValueError("client= runs a tiled build: give tiles= too")
     with writing(out_dir, owns=layout.is_build_output) as stage:
-        if tiles:
+        if tiles is not None:
             from rasterfield.tiles import write_tiled_build
 
             report = write_tiled_build(config, stage, tiles, client=client, workers=workers,

@@ -78,9 +78,9 @@ class TileError(ValueError):
 def tile_boxes(grid: Grid, size: int) -> list[Box]:
     """The grid cut into tiles of ``size`` x ``size`` cells (smaller along the south and east
     edges), row by row from the north-west, as Boxes of the grid's cell indices."""
+    if isinstance(size, bool) or int(size) != size or size < 1:
+        raise ValueError(f"tiles must be a whole number of cells >= 1, got {size!r}")
     size = int(size)
-    if size < 1:
-        raise ValueError(f"tiles must be at least 1 cell a side, got {size}")
     return [Box(r, min(r + size, grid.ny), c, min(c + size, grid.nx))
             for r in range(0, grid.ny, size) for c in range(0, grid.nx, size)]
 
@@ -366,9 +366,9 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
     plot = plot and layout.SIZE_PNG in outputs
     timings = Timings()
     grid = grid_of(config.grid)
+    boxes = tile_boxes(grid, tiles)
     with timings.stage("read coastlines"):
         coast, sets, skipped, halo = read_inputs(config, grid)  # fail early, before a cluster
-    boxes = tile_boxes(grid, tiles)
     g_halo = gradation_halo(config, grid) + stencil_halo(config, grid)
     sample_step = max(1, math.ceil(math.sqrt(grid.size / _SAMPLE_CELLS)))
     plot_step = max(1, math.ceil(max(grid.shape) / 1500)) if plot else 0
