@@ -338,3 +338,21 @@ def test_bad_tile_side_or_a_client_without_tiles_is_refused_before_any_work(tmp_
     with pytest.raises(ValueError, match="give tiles= too"):
         rf.build(cfg, tmp_path / "out", client=client)
     assert not (tmp_path / "out").exists()
+
+
+def test_stereographic_grid_with_gradation_equals_the_one_process_build(tmp_path, client):
+    # lon/lat bounds: the grid's projected corners are not whole multiples of its cells, and
+    # the scale factor grows to about 1.004 at the corners
+    rng = np.random.default_rng(3)
+    geoms, names = random_scene(rng, x0=20.0, y0=35.0, w=10.0, h=7.0, scale=1 / 150)
+    write_coast(tmp_path / "coast.gpkg", geoms, names, crs="EPSG:4326")
+    grid = {"crs": "stereographic", "lonlat_bounds": [20.0, 35.0, 30.0, 42.0],
+            "resolution": 10000.0}
+    sets, fields = fields_for(names, rng, f_scale=60.0)
+    cfg = load_config(write_config(tmp_path / "c.toml", grid, {"path": "coast.gpkg",
+                                                              "id": "name"}, sets, fields,
+                                   size={"gradation": 0.2}))
+    one = rf.build(cfg, tmp_path / "one", plot=False)
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=16, client=client, plot=False)
+    assert tiled["tiles"]["count"] > 9
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
