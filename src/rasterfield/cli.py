@@ -58,6 +58,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=_out_dir, required=True, help="output folder")
     p.add_argument("--pos-tolerance", type=float, default=0.01,
                    help="relative tolerance of the adaptive size.pos (default 0.01)")
+    p.add_argument("--tiles", type=int, metavar="SIZE",
+                   help="compute the grid in tiles of SIZE x SIZE cells on a dask.distributed "
+                        "cluster (pip install rasterfield[tiles])")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=2,
+                       help="with --tiles: worker processes of a local cluster (default 2)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="with --tiles: the scheduler of a running cluster, tcp://host:8786")
 
     p = sub.add_parser("mesh", help="mesh the sea with gmsh, the size grid as background field")
     p.add_argument("config", type=Path, help=CONFIG_HELP)
@@ -104,7 +112,10 @@ def main(argv=None) -> int:
             print(f"wrote {path}; build it with: rasterfield build {path} --out OUT/")
             return 0
         if args.command == "build":
-            return _build(args.config, args.out, args.pos_tolerance)
+            if args.scheduler and not args.tiles:
+                raise ValueError("--scheduler runs a tiled build: give --tiles SIZE too")
+            return _build(args.config, args.out, args.pos_tolerance, args.tiles, args.workers,
+                          args.scheduler)
         if args.command == "mesh":
             return _mesh(args.config, args.out, args.background, args.algorithm, args.window,
                          args.export)
@@ -124,10 +135,19 @@ def main(argv=None) -> int:
     return 1
 
 
-def _build(config_path, out, pos_tolerance) -> int:
+def _build(config_path, out, pos_tolerance, tiles=None, workers=2, scheduler=None) -> int:
     from rasterfield.pipeline import build
 
-    report = build(load_config(config_path), out, pos_tolerance=pos_tolerance)
+    config = load_config(config_path)
+    # dask's own INFO lines would drown the build's
+    logging.getLogger("distributed").setLevel(logging.WARNING)
+    if scheduler:
+        from distributed import Client
+
+        with Client(scheduler) as client:
+            report = build(config, out, pos_tolerance=pos_tolerance, tiles=tiles, client=client)
+    else:
+        report = build(config, out, pos_tolerance=pos_tolerance, tiles=tiles, workers=workers)
     print(summary(report))
     written = dict.fromkeys(f.split("/")[0] + ("/" if "/" in f else "")
                             for f in [*report["manifest"], layout.BUILD_JSON])
@@ -166,9 +186,14 @@ def summary(report: dict) -> str:
                      f"{f['size_median']:>14.1f}")
     s = report["size"]
     lines.append(f"{'size (min of all)':<28}{s['min']:>12.1f}{s['median']:>14.1f}")
-    pos = report["pos"]
-    lines.append(f"size.pos: {pos['cells']:,} quads for {pos['grid_cells']:,} cells, "
-                 f"max relative error {pos['max_rel_error']:.4f}")
+    pos = report.get("pos")
+    if pos:
+        lines.append(f"size.pos: {pos['cells']:,} quads for {pos['grid_cells']:,} cells, "
+                     f"max relative error {pos['max_rel_error']:.4f}")
+    if report.get("tiles"):
+        t = report["tiles"]
+        lines.append(f"tiles: {t['count']} of {t['side']} x {t['side']} cells on "
+                     f"{report['workers']} worker(s)")
     lines += format_timings(report)
     return "\n".join(lines)
 
