@@ -7,6 +7,7 @@ import pytest
 import rasterio
 import rasterio.shutil
 from affine import Affine
+from rasterio.transform import from_origin
 from rasterio.warp import transform
 
 from rasterfield.bathymetry import (RESAMPLING, hessian, hessian_criterion, read_depth,
@@ -293,3 +294,22 @@ def test_truncated_dem_names_the_file(tmp_path):
     path.write_bytes(data[: len(data) // 2])
     with pytest.raises(ValueError, match=rf"DEM {path}: its values cannot be read \(a truncated"):
         read_depth(path, GRID)
+
+
+def test_a_dem_with_no_wet_cell_is_a_warning_in_the_report(tmp_path):
+    from rasterfield.bathymetry import depth_of
+    from rasterfield.config import load_config
+    from rasterfield.grid import Grid
+
+    grid = Grid.from_bounds((0, 0, 1000, 1000), 100.0, "EPSG:32634")
+    dem = tmp_path / "dry.tif"
+    with rasterio.open(dem, "w", driver="GTiff", width=12, height=12, count=1, dtype="float32",
+                       crs="EPSG:32634", transform=from_origin(-100, 1100, 100, 100)) as d:
+        d.write(np.full((1, 12, 12), -5.0, np.float32))  # depths <= 0: all dry
+    (tmp_path / "c.toml").write_text(
+        '[grid]\ncrs = "EPSG:32634"\nbounds = [0, 0, 1000, 1000]\nresolution = 100.0\n'
+        f'[bathymetry]\npath = "{dem.name}"\n'
+        '[[fields]]\nname = "w"\ncriterion = "wavelength"\nlambda_min = 1000.0\nn = 10\n'
+        'h_ref = 10.0\nf_min = 0.0\nf_max = 100.0\nsize_min = 10.0\nsize_max = 100.0\n')
+    _, report = depth_of(load_config(tmp_path / "c.toml"), grid)
+    assert report["wet"] == 0 and "no wet cell" in report["warning"]

@@ -159,3 +159,48 @@ def test_land_holding_the_whole_grid_is_kept_as_land(tmp_path):
     inputs = prepare(load_config(cfg(tmp_path, grid={**GRID, "halo": 0.0})))
     assert inputs.coastlines.ids == ["continent", "line"]
     assert "outside the grid and its halo" not in inputs.skipped
+
+
+def test_a_binary_config_is_named(tmp_path):
+    (tmp_path / "c.toml").write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff\xfe")
+    with pytest.raises(ConfigError, match=r"c.toml: not a text file"):
+        load_config(tmp_path / "c.toml")
+
+
+@pytest.mark.parametrize("grid, match", [
+    ({**GRID, "resolution": 1e-300}, None),  # refused by the cell count (GridError) below
+    ({**GRID, "bounds": [-1e308, 0.0, 5000.0, 4000.0]}, r"\[grid\]: bounds = -1e\+308 is out of range"),
+    ({"crs": "stereographic", "lonlat_bounds": [20.0, 35.0, 30.0, 95.0], "resolution": 1000.0},
+     r"lonlat_bounds latitudes must lie in \[-90, 90\]"),
+    ({**GRID, "centre": [25.0, float("nan")]}, r"centre must be \[lon, lat\] in degrees"),
+])
+def test_numbers_out_of_range_are_named(tmp_path, coast, grid, match):
+    if match is None:
+        with pytest.raises(GridError, match=r"resolution|cells"):
+            prepare(load_config(cfg(tmp_path, grid=grid)))
+        return
+    with pytest.raises(ConfigError, match=match):
+        load_config(cfg(tmp_path, grid=grid))
+
+
+def test_a_floor_too_large_for_float32_is_named(tmp_path, coast):
+    path = write_config(tmp_path / "c.toml", GRID, {"path": "coast.gpkg", "id": "name"}, None,
+                        [PROX], size={"floor": 1e40})
+    with pytest.raises(ConfigError, match=r"\[size\]: floor = 1e\+40 is out of range"):
+        load_config(path)
+
+
+@pytest.mark.parametrize("key, value", [("positive", "sideways"), ("resampling", "magic")])
+def test_bad_bathymetry_choices_are_named_with_the_allowed_ones(tmp_path, coast, key, value):
+    extra = f'\n[bathymetry]\npath = "dem.tif"\n{key} = "{value}"\n'
+    with pytest.raises(ConfigError, match=rf"\[bathymetry\]: {key} must be one of \[.*got '{value}'"):
+        load_config(cfg(tmp_path, extra=extra))
+
+
+def test_no_coastline_in_reach_of_the_grid_is_refused_with_both_extents(tmp_path):
+    write_coast(tmp_path / "coast.gpkg", [shapely.LineString([(1e6, 1e6), (1.1e6, 1e6)])],
+                ["far"])
+    with pytest.raises(ConfigError, match=r"none of the 1 coastline\(s\).*coastlines span x "
+                                          r"1e\+06\.\.1\.1e\+06.*the grid with its halo spans "
+                                          r".*check \[coastlines\] crs"):
+        prepare(load_config(cfg(tmp_path)))

@@ -315,3 +315,20 @@ def test_layers_count_from_the_two_coasts_of_the_section_not_an_island_between(t
     low = rock_nodes[mesh.xy[rock_nodes, 1] < 500]
     high = rock_nodes[mesh.xy[rock_nodes, 1] >= 500]
     assert _layers(graph, mesh.xy, np.union1d(south, low), np.union1d(north, high), p, s) < 10
+
+
+@pytest.mark.parametrize("window, match", [
+    ((20000.0, 0.0, 30000.0, 1000.0), "outside the mesh domain"),
+    ((1000.0, 0.0, 0.0, 1000.0), "inverted"),
+    ((0.0, 0.0, float("nan"), 1000.0), "finite"),
+])
+def test_a_bad_window_is_refused_before_meshing_and_writes_nothing(tmp_path, window, match):
+    write_coast(tmp_path / "c.gpkg", [shapely.box(-100, -100, 10000, 200)], ["shore"])
+    cfg = write_config(tmp_path / "c.toml", {"crs": CRS, "bounds": [0.0, 0.0, 5000.0, 5000.0],
+                                             "resolution": 100.0},
+                       {"path": "c.gpkg", "id": "name"}, {},
+                       [{"name": "coast", "criterion": "proximity", "f_min": 0.0,
+                         "f_max": 1000.0, "size_min": 100.0, "size_max": 500.0}])
+    with pytest.raises(MeshError, match=match):
+        run_mesh(cfg, tmp_path / "out", window=window)
+    assert not (tmp_path / "out").exists()

@@ -186,6 +186,13 @@ def summary(report: dict) -> str:
                      f"{f['size_median']:>14.1f}")
     s = report["size"]
     lines.append(f"{'size (min of all)':<28}{s['min']:>12.1f}{s['median']:>14.1f}")
+    warnings = {f["depth"]["warning"] for f in report["fields"]
+                if f.get("depth", {}).get("warning")}
+    lines += [f"warning: {w}" for w in sorted(warnings)]
+    islands = report.get("islands")
+    if islands and islands["dropped"]:
+        lines.append(f"islands: {islands['dropped']} too small for the size field dropped before "
+                     f"it was final ({islands['passes']} size grids)")
     pos = report.get("pos")
     if pos:
         lines.append(f"size.pos: {pos['cells']:,} quads for {pos['grid_cells']:,} cells, "

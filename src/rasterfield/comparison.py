@@ -142,10 +142,11 @@ def run_compare(config, out_dir, points: int | None = None, grid_step: int | Non
     with _timed(seconds, "exact evaluation"):
         exact = ef.evaluate(pts, keep_parts=True)
     compared = [r for r in raster.fields if r.config.name not in ef.excluded]
+    # at cell centres the raster's values are read as they are; between them, bilinearly
+    step = int(grid_step) if lattice is not None else None
     with _timed(seconds, "raster lookup"):
-        looked_up = {r.config.name: _look_up(r, grid, pts) for r in compared}
-        raster_final = bilinear(_compared_final(raster, compared, config), grid,
-                                pts[:, 0], pts[:, 1])
+        looked_up = {r.config.name: _look_up(r, grid, pts, step) for r in compared}
+        raster_final = _at(_compared_final(raster, compared, config), grid, pts, step)
     seconds["raster"] = seconds["raster distance grids"] + seconds["raster lookup"]
     seconds["exact"] = seconds["exact build"] + seconds["exact evaluation"]
 
@@ -276,14 +277,21 @@ def _timed(seconds: dict, name: str):
     seconds[name] = seconds.get(name, 0.0) + time.perf_counter() - t0
 
 
-def _look_up(result, grid, pts) -> dict:
+def _at(values, grid, pts, step=None) -> np.ndarray:
+    """A grid's values at the points (float64): every ``step``-th cell centre read directly
+    (the points of :func:`sample_points` with ``grid_step``), else bilinear."""
+    if step is not None:
+        return values[::step, ::step].astype(np.float64).ravel()
+    return bilinear(values, grid, pts[:, 0], pts[:, 1])
+
+
+def _look_up(result, grid, pts, step=None) -> dict:
     """A raster field's criterion (clipped at f_max, as on the exact side) and size at points,
     and the time the lookup took."""
     t0 = time.perf_counter()
     fc = result.config
-    out = {"criterion": bilinear(np.minimum(result.criterion, np.float32(fc.f_max)), grid,
-                                 pts[:, 0], pts[:, 1]),
-           "size": bilinear(result.size, grid, pts[:, 0], pts[:, 1])}
+    out = {"criterion": _at(np.minimum(result.criterion, np.float32(fc.f_max)), grid, pts, step),
+           "size": _at(result.size, grid, pts, step)}
     out["seconds"] = time.perf_counter() - t0
     return out
 

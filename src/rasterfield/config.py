@@ -137,8 +137,9 @@ class Config:
 
         h = hashlib.sha256(json.dumps(self.raw, sort_keys=True, default=str).encode())
         h.update(__version__.encode())
+        clips = [s.clip for s in self.sets.values() if isinstance(s.clip, Path)]
         for p in (self.coastlines.path if self.coastlines else None,
-                  self.bathymetry["path"] if self.bathymetry else None):
+                  self.bathymetry["path"] if self.bathymetry else None, *clips):
             if p is not None and Path(p).is_file():
                 from rasterfield.transaction import manifest
 
