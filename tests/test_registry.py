@@ -109,3 +109,54 @@ def test_criterion_keys_are_validated_from_their_declaration(tmp_path, toy):
 def test_a_name_is_registered_once():
     with pytest.raises(ValueError, match="'strait' is registered already"):
         criteria.register(criteria.get("strait"))
+
+
+def test_in_memory_coastlines_build_mesh_and_compare_like_the_same_file(tmp_path):
+    """rasterfield.build(config_dict, out, coastlines=...) with shapely geometries and ids, no
+    file written by the user: the same size grid as the config reading a file of them."""
+    geoms = {"main": shapely.box(-500, -500, 4500, 800), "isle": shapely.Point(2000, 3000).buffer(300)}
+    config = {"grid": {"crs": "EPSG:32634", "bounds": [0.0, 0.0, 4000.0, 4000.0],
+                       "resolution": 20.0},
+              "coastlines": {"crs": "EPSG:32634"},
+              "sets": {"isle": {"ids": ["isle"]}, "main": {"ids": ["main"]}},
+              "fields": [{"name": "coast", "criterion": "proximity", "f_min": 0.0,
+                          "f_max": 800.0, "size_min": 40.0, "size_max": 400.0},
+                         {"name": "gap", "criterion": "strait", "port": "main",
+                          "starboard": "isle", "n": 4, "f_min": 0.0, "f_max": 500.0,
+                          "size_min": 0.0, "size_max": 400.0}]}
+    report = rasterfield.build(config, tmp_path / "mem", coastlines=geoms)
+    assert report["coastlines"]["kept"] == 2
+    write_coast(tmp_path / "coast.gpkg", list(geoms.values()), list(geoms))
+    from_file = {**config, "coastlines": {"path": str(tmp_path / "coast.gpkg"), "id": "name"}}
+    rasterfield.build(from_file, tmp_path / "file")
+    from rasterfield.io.geotiff import read_geotiff
+    a, _ = read_geotiff(tmp_path / "mem" / "size.tif")
+    b, _ = read_geotiff(tmp_path / "file" / "size.tif")
+    np.testing.assert_array_equal(a, b)
+    mesh = rasterfield.mesh(config, tmp_path / "mem", coastlines=geoms)
+    assert mesh["build_reused"] and mesh["triangles"] > 0
+    compare = rasterfield.compare(config, tmp_path / "mem", coastlines=geoms, points=2000)
+    assert compare["final"]["size_error"]["points"] == 2000
+    with pytest.raises(Exception, match="no CRS"):
+        rasterfield.build({**config, "coastlines": {}}, tmp_path / "x", coastlines=geoms)
+
+
+def test_a_geodataframe_gives_its_crs_and_the_id_column(tmp_path):
+    gpd = pytest.importorskip("geopandas")
+    frame = gpd.GeoDataFrame({"name": ["main", "isle"]},
+                             geometry=[shapely.box(-500, -500, 4500, 800),
+                                       shapely.Point(2000, 3000).buffer(300)],
+                             crs="EPSG:32634").to_crs("EPSG:4326")  # reprojected on the way in
+    config = {"grid": {"crs": "EPSG:32634", "bounds": [0.0, 0.0, 4000.0, 4000.0],
+                       "resolution": 40.0},
+              "coastlines": {"id": "name"}, "sets": {"isle": {"ids": ["isle"]}},
+              "fields": [{"name": "isle", "criterion": "proximity", "set": "isle",
+                          "f_min": 0.0, "f_max": 800.0, "size_min": 40.0, "size_max": 400.0}]}
+    result = rasterfield.size_grid(config, coastlines=frame, keep_fields=True)
+    g = result.grid
+    xs, ys = np.meshgrid(g.x, g.y)
+    d = np.abs(np.hypot(xs - 2000, ys - 3000) - 300)
+    got = result.fields[0].criterion
+    near = d < 700
+    # the round trip through lon/lat moves the coast by millimetres; the raster bound is 0.71 px
+    assert np.abs(got[near] - d[near]).max() <= 0.71 * 40 + 2.0

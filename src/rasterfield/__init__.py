@@ -33,37 +33,40 @@ _LAZY = {
 __all__ = sorted([*_LAZY, "build", "compare", "mesh", "size_grid"])
 
 
-def build(config, out, **kwargs) -> dict:
+def build(config, out, coastlines=None, **kwargs) -> dict:
     """Compute the size field of ``config`` and write every output into ``out``; returns the
-    report written to ``build.json`` (see :func:`rasterfield.pipeline.build`)."""
+    report written to ``build.json`` (see :func:`rasterfield.pipeline.build`).
+    ``coastlines``: in-memory coastlines (see :func:`rasterfield.config.as_config`)."""
     from rasterfield.config import as_config
     from rasterfield.pipeline import build as _build
 
-    return _build(as_config(config), out, **kwargs)
+    return _build(as_config(config, coastlines), out, **kwargs)
 
 
-def mesh(config, out, **kwargs) -> dict:
+def mesh(config, out, coastlines=None, **kwargs) -> dict:
     """Mesh the sea of ``config`` with gmsh, reusing the build in ``out`` when it matches;
     returns the report written to ``mesh.json`` (see :func:`rasterfield.meshing.run_mesh`)."""
+    from rasterfield.config import as_config
     from rasterfield.meshing import run_mesh
 
-    return run_mesh(config, out, **kwargs)
+    return run_mesh(as_config(config, coastlines), out, **kwargs)
 
 
-def compare(config, out, **kwargs) -> dict:
+def compare(config, out, coastlines=None, **kwargs) -> dict:
     """Raster against exact fields of ``config``; returns the report written to
     ``compare.json`` (see :func:`rasterfield.comparison.run_compare`)."""
     from rasterfield.comparison import run_compare
+    from rasterfield.config import as_config
 
-    return run_compare(config, out, **kwargs)
+    return run_compare(as_config(config, coastlines), out, **kwargs)
 
 
-def size_grid(config, **kwargs):
+def size_grid(config, coastlines=None, **kwargs):
     """The size grid of ``config`` in memory (see :func:`rasterfield.pipeline.size_grid`)."""
     from rasterfield.config import as_config
     from rasterfield.pipeline import size_grid as _size_grid
 
-    return _size_grid(as_config(config), **kwargs)
+    return _size_grid(as_config(config, coastlines), **kwargs)
 
 
 def __getattr__(name):

@@ -137,6 +137,26 @@ def read_coastlines(path, target_crs, id_field: str | None = None, crs=None,
         [w is not None for w in wkb], dtype=bool) & (geoms == None))  # noqa: E711
 
 
+def coastlines_from(geoms, ids, crs, target_crs) -> Coastlines:
+    """In-memory coastlines (shapely geometries, one per coastline, with their ids) in the grid
+    CRS, checked as a file's are (:func:`read_coastlines`)."""
+    source = "in-memory coastlines"
+    geoms = np.asarray(list(geoms), dtype=object)
+    ids = [str(i) for i in ids]
+    if len(ids) != len(geoms):
+        raise CoastlineError(f"{source}: {len(geoms)} geometries but {len(ids)} ids")
+    dupes = [i for i, c in Counter(ids).items() if c > 1]
+    if dupes:
+        raise CoastlineError(f"{source}: ids are not unique: {dupes[:5]}")
+    if crs is None:
+        raise CoastlineError(f"{source}: no CRS: give [coastlines] crs (or a GeoDataFrame "
+                             "with a crs)")
+    _check_finite(geoms, ids, source, "")
+    geoms = _reproject(geoms, ProjCRS.from_user_input(crs), target_crs)
+    _check_finite(geoms, ids, source, " after reprojection")
+    return _as_coastlines(geoms, ids, source, unbuilt=np.zeros(len(geoms), bool))
+
+
 def outside_message(coast: Coastlines, bounds, crs, what: str = "") -> str:
     """The message for coastlines of which none reaches the grid and its halo.
 

@@ -54,6 +54,7 @@ class CoastlinesConfig:
     gshhs: str | None = None
     box: tuple[float, float, float, float] | None = None
     levels: tuple[int, ...] = (1,)
+    data: tuple | None = field(default=None, repr=False)  # in memory: (geometries, ids)
 
 
 @dataclass(frozen=True)
@@ -145,6 +146,14 @@ class Config:
 
                 digest = manifest(Path(p).parent, [Path(p).name])[Path(p).name]
                 h.update(json.dumps(digest, sort_keys=True).encode())
+        if self.coastlines is not None and self.coastlines.data is not None:
+            import numpy as np
+            import shapely
+
+            geoms, ids = self.coastlines.data
+            h.update(json.dumps(list(ids)).encode())
+            for wkb in shapely.to_wkb(np.asarray(geoms, dtype=object)):
+                h.update(wkb or b"")
         if self.coastlines is not None and self.coastlines.gshhs:
             from rasterfield.gshhs import fingerprint
 
@@ -162,20 +171,40 @@ def load_config(path) -> Config:
         a field naming a set that does not exist, port and starboard being the same set.
     """
     path = Path(path)
+    return parse_config(_read_toml(path), path)
+
+
+def _read_toml(path: Path) -> dict:
     if not path.is_file():
         raise ConfigError(f"config file not found: {path}")
     try:
-        raw = tomllib.loads(path.read_bytes().decode("utf-8"))
+        return tomllib.loads(path.read_bytes().decode("utf-8"))
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not a text file (TOML is UTF-8 text)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    return parse_config(raw, path)
 
 
-def as_config(config) -> Config:
+def as_config(config, coastlines=None) -> Config:
     """A :class:`Config` from a path to a TOML file, a dict with the TOML's structure (relative
-    paths then relative to the current folder) or a Config (returned as it is)."""
+    paths then relative to the current folder) or a Config (returned as it is).
+
+    ``coastlines`` gives the coastlines in memory instead of ``[coastlines] path``: a
+    GeoDataFrame (its ``crs``; ids from ``[coastlines] id``, else its index), a dict of id ->
+    shapely geometry, or a sequence of geometries (ids 0, 1, ...); for the last two the config
+    gives ``[coastlines] crs``. The config's ``[coastlines]`` table may then hold only ``id``
+    and ``crs``, or be left out.
+    """
+    if coastlines is not None:
+        if isinstance(config, Config):
+            config = config.raw
+        raw = dict(config if isinstance(config, dict) else _read_toml(Path(config)))
+        table = dict(raw.get("coastlines", {}))
+        geoms, ids, crs = _in_memory(coastlines, table)
+        table.pop("path", None)
+        raw["coastlines"] = {**table, **({"crs": crs} if crs else {})}
+        path = Path(config) if isinstance(config, (str, Path)) else Path.cwd() / "<dict config>"
+        return parse_config(raw, path, data=(geoms, ids))
     if isinstance(config, Config):
         return config
     if isinstance(config, dict):
@@ -185,14 +214,33 @@ def as_config(config) -> Config:
     raise TypeError(f"config must be a path, a dict or a Config, got {type(config).__name__}")
 
 
+def _in_memory(coastlines, table) -> tuple[list, list, str | None]:
+    """(geometries, ids, crs) of in-memory coastlines (see :func:`as_config`)."""
+    crs = table.get("crs")
+    if hasattr(coastlines, "geometry") and hasattr(coastlines, "crs"):  # a GeoDataFrame
+        key = table.get("id")
+        if key is not None and key not in coastlines.columns:
+            raise ConfigError(f"[coastlines] id = {key!r} is not a column of the GeoDataFrame; "
+                              f"columns: {list(coastlines.columns)}")
+        ids = list(coastlines[key] if key else coastlines.index)
+        if coastlines.crs is not None:
+            crs = crs or coastlines.crs.to_wkt()
+        return list(coastlines.geometry), [str(i) for i in ids], crs
+    if isinstance(coastlines, dict):
+        return list(coastlines.values()), [str(i) for i in coastlines], crs
+    geoms = list(coastlines)
+    return geoms, [str(k) for k in range(len(geoms))], crs
+
+
 def _bathymetry_choices() -> dict:
     from rasterfield.bathymetry import POSITIVE, RESAMPLING
 
     return {"positive": POSITIVE, "resampling": RESAMPLING}
 
 
-def parse_config(raw: dict, path: Path) -> Config:
-    """Validate an already parsed TOML document; ``path`` anchors relative paths and messages."""
+def parse_config(raw: dict, path: Path, data=None) -> Config:
+    """Validate an already parsed TOML document; ``path`` anchors relative paths and messages;
+    ``data``: in-memory coastlines ``(geometries, ids)`` (see :func:`as_config`)."""
     from rasterfield import criteria
 
     path = Path(path)
@@ -200,8 +248,8 @@ def parse_config(raw: dict, path: Path) -> Config:
     where = str(path)
     _known(raw, {"grid", "coastlines", "sets", "fields", "size", "bathymetry", "mesh"}, where, "")
     grid = _grid(_table(raw, "grid", where, required=True), where)
-    coastlines = _coastlines(_table(raw, "coastlines", where), where, base) \
-        if "coastlines" in raw else None
+    coastlines = _coastlines(_table(raw, "coastlines", where), where, base, data) \
+        if "coastlines" in raw or data is not None else None
     sets = _sets(_table(raw, "sets", where), where, base)
     fields_raw = raw.get("fields")
     if not isinstance(fields_raw, list) or not fields_raw:
@@ -269,8 +317,11 @@ def _grid(g: dict, where: str) -> GridConfig:
     return grid
 
 
-def _coastlines(c: dict, where: str, base: Path) -> CoastlinesConfig:
+def _coastlines(c: dict, where: str, base: Path, data=None) -> CoastlinesConfig:
     _known(c, {"path", "id", "crs", "layer", "box", "levels"}, where, "[coastlines]")
+    if data is not None:
+        return CoastlinesConfig(path=None, id=_str(c, "id", where, "[coastlines]"),
+                                crs=_str(c, "crs", where, "[coastlines]"), data=data)
     spec = _str(c, "path", where, "[coastlines]", required=True)
     gshhs = None
     if spec.startswith("gshhs:"):

@@ -27,8 +27,8 @@ import numpy as np
 import shapely
 
 from rasterfield import criteria
-from rasterfield.coastlines import (Coastlines, outside_message, read_coastlines,
-                                    read_gshhs_coastlines)
+from rasterfield.coastlines import (Coastlines, coastlines_from, outside_message,
+                                    read_coastlines, read_gshhs_coastlines)
 from rasterfield.config import Config, ConfigError
 from rasterfield.grid import EMPTY, Box, Grid, check_memory, scale_factor, stereographic_crs
 from rasterfield.timing import Timings
@@ -140,7 +140,9 @@ def prepare(config: Config, timings: Timings | None = None,
     if config.coastlines is not None:
         c = config.coastlines
         with timings.stage("read coastlines"):
-            if c.gshhs:
+            if c.data is not None:
+                coast = coastlines_from(*c.data, c.crs, grid.crs)
+            elif c.gshhs:
                 box = c.box or lonlat_envelope(work)
                 coast = read_gshhs_coastlines(c.gshhs, box, grid.crs, c.levels)
             else:

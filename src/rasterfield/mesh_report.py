@@ -42,6 +42,8 @@ from rasterfield.nesting import composite, read_levels
 from rasterfield.timing import format_timings
 
 SECTIONS_PER_FIELD = 8
+LAYERS_CUT = ("no path of mesh edges joins the two shores inside the corridor one width wide "
+              "around the section (land or a dropped feature cuts it)")
 
 
 class MeshError(ValueError):
@@ -195,10 +197,12 @@ def elements_across(config: Config, inputs, read_criterion, geometry: SeaGeometr
             if not len(p_nodes) or not len(s_nodes):
                 unmeshed += 1
                 continue
+            layers = _layers(graph, mesh.xy, p_nodes, s_nodes, p, s)
             sections.append({
                 "x": float(mid[0]), "y": float(mid[1]), "width": width,
                 "design": width / float(composite(sizes, mid[0], mid[1])),
-                "layers": _layers(graph, mesh.xy, p_nodes, s_nodes, p, s),
+                "layers": layers,
+                **({} if layers is not None else {"layers_reason": LAYERS_CUT}),
                 "edges_crossed": _edges_crossed(mesh.xy, edges, p, s)})
         entry = {"name": fc.name, "criterion": fc.criterion, "n": fc.n, "sections": sections,
                  "sections_without_meshed_shores": unmeshed}
