@@ -20,7 +20,8 @@ from rasterfield.geometry import GeometryError, Piece, SeaGeometry, sea_geometry
 from rasterfield.grid import Grid
 from rasterfield.io.structured import write_structured
 from rasterfield.gmsh_driver import mesh_sea
-from rasterfield.mesh_report import MeshError, _coast_nodes, _graph, _layers, check_boundary, format_report
+from rasterfield.mesh_report import (MeshError, _coast_nodes, _graph, _layers, check_boundary,
+                                     format_report)
 from rasterfield.meshing import run_mesh
 
 CRS = "EPSG:32634"

@@ -53,7 +53,8 @@ def toy():
 
 def scene(tmp_path, criterion="squared_distance"):
     write_coast(tmp_path / "coast.gpkg",
-                [shapely.LineString([(0, 1000), (4000, 1000)]), shapely.Point(2000, 3000).buffer(300)],
+                [shapely.LineString([(0, 1000), (4000, 1000)]),
+                 shapely.Point(2000, 3000).buffer(300)],
                 ["main", "isle"])
     return load_config(write_config(
         tmp_path / "c.toml", {"crs": "EPSG:32634", "bounds": [0.0, 0.0, 4000.0, 4000.0],
@@ -114,7 +115,8 @@ def test_a_name_is_registered_once():
 def test_in_memory_coastlines_build_mesh_and_compare_like_the_same_file(tmp_path):
     """rasterfield.build(config_dict, out, coastlines=...) with shapely geometries and ids, no
     file written by the user: the same size grid as the config reading a file of them."""
-    geoms = {"main": shapely.box(-500, -500, 4500, 800), "isle": shapely.Point(2000, 3000).buffer(300)}
+    geoms = {"main": shapely.box(-500, -500, 4500, 800),
+             "isle": shapely.Point(2000, 3000).buffer(300)}
     config = {"grid": {"crs": "EPSG:32634", "bounds": [0.0, 0.0, 4000.0, 4000.0],
                        "resolution": 20.0},
               "coastlines": {"crs": "EPSG:32634"},

@@ -2,7 +2,7 @@
 for gmsh.
 
   rasterfield init COAST.geojson --out config.toml   a commented starter config for a coastline file
-  rasterfield build config.toml --out OUT/           size grid -> size.tif, size.pos, size.structured
+  rasterfield build config.toml --out OUT/           the size grid, for gmsh and for GIS
   rasterfield mesh config.toml --out OUT/            gmsh mesh of the sea (reuses the build in OUT/)
   rasterfield compare config.toml --out OUT/         raster against exact kd-tree fields
   rasterfield demo                                   the whole pipeline on a bundled coastline

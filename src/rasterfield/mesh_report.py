@@ -149,20 +149,21 @@ def size_conformity(xy: np.ndarray, edges: np.ndarray, size: np.ndarray, grid: G
     p5, median, p95 = np.percentile(ratio, [5, 50, 95])
     return {"median": float(median), "p5": float(p5), "p95": float(p95)}
 
-def elements_across(config: Config, inputs, read_criterion, geometry: SeaGeometry, mesh: Mesh,
+def elements_across(config: Config, inputs, folder, geometry: SeaGeometry, mesh: Mesh,
                     edges: np.ndarray, size: np.ndarray, grid: Grid,
-                    per_field: int = SECTIONS_PER_FIELD, folder=None) -> list[dict]:
+                    per_field: int = SECTIONS_PER_FIELD) -> list[dict]:
     """Elements across the narrowest cross-sections of every width field (strait, group).
 
-    ``folder``: the build's folder; when its build nested, the sections are found on the finest
+    ``folder``: the build's folder, from which each field's criterion grid is read (one at a
+    time, to keep memory low); when its build nested, the sections are found on the finest
     level at every place (:func:`rasterfield.nesting.finest_cells`) and ``design`` reads the
     nested size field (:func:`rasterfield.nesting.composite`), as gmsh did.
 
-    ``read_criterion(name) -> (criterion grid, Grid)`` reads a field's criterion (one at a
-    time, to keep memory low). Returns one dict per field: ``name``, ``criterion``, ``n``, ``sections`` (each with ``x``,
-    ``y`` of its middle, ``width`` (CRS units), ``design`` = width / size at the middle, the
-    count the size field asks for there (below n where size_min or the floor caps it), ``layers``
-    and ``edges_crossed``, see the module docstring) and the ``min`` / ``median`` of each.
+    Returns one dict per field: ``name``, ``criterion``, ``n``,
+    ``sections`` (each with ``x``, ``y`` of its middle, ``width`` (CRS units), ``design`` =
+    width / size at the middle, the count the size field asks for there (below n where size_min
+    or the floor caps it), ``layers`` (with ``layers_reason`` where it is None) and
+    ``edges_crossed``, see the module docstring) and the ``min`` / ``median`` of each.
     """
     out = []
     fields = [f for f in config.fields if criteria.of(f).is_width]
@@ -172,17 +173,17 @@ def elements_across(config: Config, inputs, read_criterion, geometry: SeaGeometr
     shapely.prepare(sea)
     graph = _graph(mesh, edges)
     ids = np.array(inputs.coastlines.ids, dtype=object)
-    build, sizes = {}, [(size, grid)]
-    if folder is not None:
-        from rasterfield import layout
+    from rasterfield import layout
+    from rasterfield.io.geotiff import read_geotiff
 
-        try:
-            build = json.loads((Path(folder) / layout.BUILD_JSON).read_text())
-        except (OSError, ValueError):
-            build = {}
-        sizes += read_levels(folder, build)
+    folder = Path(folder)
+    try:
+        build = json.loads((folder / layout.BUILD_JSON).read_text())
+    except (OSError, ValueError):
+        build = {}
+    sizes = [(size, grid)] + read_levels(folder, build)
     for fc in fields:
-        crit, cgrid = read_criterion(fc.name)
+        crit, cgrid = read_geotiff(folder / layout.criterion_tif(fc.name))
         windows = read_levels(folder, build, fc.name) if len(sizes) > 1 else []
         sections, unmeshed = [], 0
         # more candidates than kept: a section between islets the geometry dropped (too

@@ -125,9 +125,6 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
     mesh = mesh_sea(geometry, size, grid, stage / layout.MESH_MSH, background=background,
                     algorithm=algorithm, files=src, timings=timings, exact=sizer)
     with timings.stage("report"):
-        def read_criterion(name):
-            return read_geotiff(src / layout.criterion_tif(name))
-
         edges = mesh.edges()
         report = {
             "config": str(config.path),
@@ -139,8 +136,8 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
             "quality_gamma": quality(mesh.quality),
             "slivers": mesh.slivers,
             "size_conformity": size_conformity(mesh.xy, edges, size, grid),
-            "elements_across": elements_across(config, inputs, read_criterion, geometry, mesh,
-                                               edges, size, grid, folder=src),
+            "elements_across": elements_across(config, inputs, src, geometry, mesh, edges, size,
+                                               grid),
             "geometry": geometry.summary(),
             "islands_dropped_by_build": len(dropped),
             "boundary_refinement": mesh.refinement,

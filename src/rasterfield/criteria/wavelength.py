@@ -24,7 +24,7 @@ class Wavelength(Criterion):
 
         depth, report = work.depth()
         p = fc.params
+        floor = {} if p["min_depth"] is None else {"min_depth": p["min_depth"]}
         f = wavelength_criterion(depth, p["lambda_min"], p["n"], p["h_ref"],
-                                 variant=p["variant"],
-                                 **({} if p["min_depth"] is None else {"min_depth": p["min_depth"]}))
+                                 variant=p["variant"], **floor)
         return f, {"depth": report}
