@@ -1,0 +1,122 @@
+"""`rasterfield mesh` against gmsh's own fields (issue 10, meshing target), whole processes.
+
+The scene is bench_windows.py's (a 60 x 40 km UTM grid, proximity f_max 20 km, a strait n = 20,
+f_max 3 km between a south and a north coast, a group of five islets) at 100 m cells (240,000
+cells), with one change that meshing needs: the south and north coasts, open lines there, become
+land polygons (each line closed 10 km beyond the grid, south of the south coast and north of the
+north coast), since `rasterfield mesh` refuses an open line inside the domain (nothing says which
+side is land). The raster fields are the same either way.
+
+Timed, each as a whole process (wall clock, Python start and imports included), in one run:
+
+a. ``python -m rasterfield.cli -q mesh CONFIG --out FRESH_DIR``: all three fields, a cold output
+   folder (so the build runs too), numba's cache warmed by one earlier, untimed run;
+b. ``python peer_gmsh_fields.py CONFIG OUT.msh``: gmsh's Distance + MathEval + Threshold fields
+   for the proximity and strait fields, on the same coastline file and domain;
+c. both again with every size_min and size_max halved (same grid, about 4x the triangles).
+
+What the peer leaves out, so that the comparison is fair to read: the group criterion (Eq. 18,
+nearest plus nearest *different* islet: gmsh's fields cannot express a second-nearest distinct
+curve); the strait's cut-off where the nearest coastline of the whole collection is not a strait
+coastline (only the d > w_max cut is there, and d_P + d_S >= 2 d makes it idle on this scene);
+rasterfield's geometry work (coarsening the coasts against the size field, dropping islands
+too small to resolve, mending slivers and narrow inlets, densifying close coastlines); the
+Relocate2D optimisation pass; and the build's outputs (size.tif, criteria GeoTIFFs, .pos,
+.structured, PNGs) and the mesh report. The peer keeps every coastline point as a gmsh point.
+
+    python benchmarks/bench_mesh_peer.py
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyogrio
+import shapely
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_windows import H, W, X0, Y0, write_scene  # noqa: E402
+from common import machine, table  # noqa: E402
+
+RES = 100.0
+BEYOND = 10000.0
+"""How far beyond the grid (m) the south and north land polygons are closed."""
+
+
+def land_scene(folder: Path, halve: bool) -> Path:
+    """bench_windows's scene with the two coasts as land polygons (scene_land.gpkg) and its
+    config pointing there; with ``halve`` every size_min and size_max halved. Returns the
+    config path."""
+    cfg = write_scene(folder, RES)
+    _, _, wkb, fields = pyogrio.raw.read(str(folder / "scene.gpkg"))
+    names = fields[0]
+    geoms = shapely.from_wkb(wkb)
+    for k, name in enumerate(names):
+        if name in ("south", "north"):
+            xy = shapely.get_coordinates(geoms[k])
+            edge = Y0 - BEYOND if name == "south" else Y0 + H + BEYOND
+            geoms[k] = shapely.Polygon(np.vstack([xy, [[xy[-1, 0], edge], [xy[0, 0], edge]]]))
+    land = folder / "scene_land.gpkg"
+    if not land.exists():
+        pyogrio.raw.write(str(land), shapely.to_wkb(geoms), [names], fields=["name"],
+                          crs="EPSG:32634", driver="GPKG", geometry_type="Unknown")
+    text = cfg.read_text().replace('path = "scene.gpkg"', 'path = "scene_land.gpkg"')
+    if halve:
+        text = re.sub(r"^(size_min|size_max) = (\S+)$",
+                      lambda m: f"{m[1]} = {float(m[2]) / 2}", text, flags=re.M)
+    out = folder / f"scene_land_{'half' if halve else 'base'}.toml"
+    out.write_text(text)
+    return out
+
+
+def run(cmd) -> tuple[float, str]:
+    """Wall time (s) of a whole process and its standard output."""
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    seconds = time.perf_counter() - t0
+    if p.returncode:
+        raise RuntimeError(f"{cmd} failed:\n{p.stderr}")
+    return seconds, p.stdout
+
+
+def main():
+    here = Path(__file__).parent
+    folder = here / "out" / "mesh_peer"
+    folder.mkdir(parents=True, exist_ok=True)
+    py = sys.executable
+    peer = str(here / "peer_gmsh_fields.py")
+    configs = {"base": land_scene(folder, False), "halved": land_scene(folder, True)}
+    # untimed: fills numba's cache and the page cache for both
+    warm = folder / "warm"
+    shutil.rmtree(warm, ignore_errors=True)
+    run([py, "-m", "rasterfield.cli", "-q", "mesh", str(configs["base"]), "--out", str(warm)])
+    run([py, peer, str(configs["base"]), str(folder / "warm_peer.msh")])
+    print(machine())
+    rows, stages = [], []
+    for label, cfg in configs.items():
+        out = folder / f"rf_{label}"
+        shutil.rmtree(out, ignore_errors=True)
+        rf_s, _ = run([py, "-m", "rasterfield.cli", "-q", "mesh", str(cfg), "--out", str(out)])
+        report = json.loads((out / "mesh.json").read_text())
+        peer_s, stdout = run([py, peer, str(cfg), str(folder / f"peer_{label}.msh")])
+        peer_tri = int(stdout.split()[-1])
+        rows.append([label, "rasterfield mesh (3 fields)", f"{rf_s:.2f}",
+                     f"{report['triangles']:,}", f"{rf_s / peer_s:.2f}x"])
+        rows.append([label, "gmsh Distance + MathEval + Threshold (2 fields)", f"{peer_s:.2f}",
+                     f"{peer_tri:,}", "1.00x"])
+        stages.append([label, ", ".join(f"{k} {v:.2f}" for k, v in report["timings_s"].items()),
+                       f"{report.get('total_s', float('nan')):.2f}"])
+    print(table(["sizes", "process", "wall s", "triangles", "rasterfield / peer"], rows))
+    print(table(["sizes", "rasterfield mesh.json timings_s", "total_s"], stages))
+
+
+if __name__ == "__main__":
+    main()
