@@ -14,6 +14,9 @@ a. ``python -m rasterfield.cli -q mesh CONFIG --out FRESH_DIR``: all three field
 b. ``python peer_gmsh_fields.py CONFIG OUT.msh``: gmsh's Distance + MathEval + Threshold fields
    for the proximity and strait fields, on the same coastline file and domain;
 c. both again with every size_min and size_max halved (same grid, about 4x the triangles).
+   Halved, the strait's 25 m is finer than the 100 m grid resolves, so the build nests
+   refinement windows (issue 11) unless the config says ``[grid] finest = 100``; the table
+   is for the config as bench_windows writes it, nesting on.
 
 What the peer leaves out, so that the comparison is fair to read: the group criterion (Eq. 18,
 nearest plus nearest *different* islet: gmsh's fields cannot express a second-nearest distinct
@@ -30,7 +33,6 @@ Relocate2D optimisation pass; and the build's outputs (size.tif, criteria GeoTIF
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -43,8 +45,8 @@ import pyogrio
 import shapely
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_windows import H, W, X0, Y0, write_scene  # noqa: E402
-from common import machine, table  # noqa: E402
+from bench_windows import Y0, H, write_scene
+from common import machine, table
 
 RES = 100.0
 BEYOND = 10000.0
@@ -71,7 +73,7 @@ def land_scene(folder: Path, halve: bool) -> Path:
     text = cfg.read_text().replace('path = "scene.gpkg"', 'path = "scene_land.gpkg"')
     if halve:
         text = re.sub(r"^(size_min|size_max) = (\S+)$",
-                      lambda m: f"{m[1]} = {float(m[2]) / 2}", text, flags=re.M)
+                      lambda m: f"{m[1]} = {float(m[2]) / 2}", text, flags=re.MULTILINE)
     out = folder / f"scene_land_{'half' if halve else 'base'}.toml"
     out.write_text(text)
     return out
@@ -80,11 +82,15 @@ def land_scene(folder: Path, halve: bool) -> Path:
 def run(cmd) -> tuple[float, str]:
     """Wall time (s) of a whole process and its standard output."""
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, capture_output=True, text=True)
+    p = subprocess.run(cmd, capture_output=True, text=True, check=False)
     seconds = time.perf_counter() - t0
     if p.returncode:
         raise RuntimeError(f"{cmd} failed:\n{p.stderr}")
     return seconds, p.stdout
+
+
+def _stages(timings: dict) -> str:
+    return ", ".join(f"{k} {v:.2f}" for k, v in timings.items())
 
 
 def main():
@@ -112,10 +118,13 @@ def main():
                      f"{report['triangles']:,}", f"{rf_s / peer_s:.2f}x"])
         rows.append([label, "gmsh Distance + MathEval + Threshold (2 fields)", f"{peer_s:.2f}",
                      f"{peer_tri:,}", "1.00x"])
-        stages.append([label, ", ".join(f"{k} {v:.2f}" for k, v in report["timings_s"].items()),
-                       f"{report.get('total_s', float('nan')):.2f}"])
+        stages.append([label, "mesh.json", _stages(report["timings_s"]),
+                       f"{report['total_s']:.2f}"])
+        build = json.loads((out / "build.json").read_text())
+        stages.append([label, "build.json (its 'size grid' stage)", _stages(build["timings_s"]),
+                       f"{build['total_s']:.2f}"])
     print(table(["sizes", "process", "wall s", "triangles", "rasterfield / peer"], rows))
-    print(table(["sizes", "rasterfield mesh.json timings_s", "total_s"], stages))
+    print(table(["sizes", "rasterfield report", "timings_s", "total_s"], stages))
 
 
 if __name__ == "__main__":
