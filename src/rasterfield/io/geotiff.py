@@ -132,12 +132,10 @@ def _overview_factors(shape) -> list[int]:
     return factors
 
 
-def _write_min_overviews(tmp, values, land, factors) -> None:
-    """Overwrite the overviews of ``tmp`` with block minima of ``values`` (and its mask
-    overviews with "all land"), through GDAL's ``GTIFF_DIR`` access to each image file
-    directory of the TIFF, by bands of source rows."""
-    wanted = {(math.ceil(values.shape[0] / f), math.ceil(values.shape[1] / f)): f
-              for f in factors}
+def _overview_dirs(tmp, shape, factors) -> tuple[dict, dict]:
+    """factor -> GDAL ``GTIFF_DIR`` index of each overview of ``tmp``: of its values and of its
+    mask, found by their shapes and types."""
+    wanted = {(math.ceil(shape[0] / f), math.ceil(shape[1] / f)): f for f in factors}
     data_dirs, mask_dirs = {}, {}
     with warnings.catch_warnings():
         # an overview directory carries no georeferencing of its own
@@ -146,12 +144,23 @@ def _write_min_overviews(tmp, values, land, factors) -> None:
         while True:
             try:
                 with rasterio.open(f"GTIFF_DIR:{k}:{tmp}") as d:
-                    shape, dtype = d.shape, d.dtypes[0]
+                    dshape, dtype = d.shape, d.dtypes[0]
             except RasterioIOError:
                 break
-            if shape in wanted:
-                (data_dirs if dtype == "float32" else mask_dirs)[wanted[shape]] = k
+            if dshape in wanted:
+                (data_dirs if dtype == "float32" else mask_dirs)[wanted[dshape]] = k
             k += 1
+    return data_dirs, mask_dirs
+
+
+def _write_min_overviews(tmp, values, land, factors) -> None:
+    """Overwrite the overviews of ``tmp`` with block minima of ``values`` (and its mask
+    overviews with "all land"), through GDAL's ``GTIFF_DIR`` access to each image file
+    directory of the TIFF, by bands of source rows."""
+    data_dirs, mask_dirs = _overview_dirs(tmp, values.shape, factors)
+    with warnings.catch_warnings():
+        # an overview directory carries no georeferencing of its own
+        warnings.simplefilter("ignore", NotGeoreferencedWarning)
         missing = [f for f in factors if f not in data_dirs or (land is not None
                                                                 and f not in mask_dirs)]
         if missing:
@@ -275,21 +284,11 @@ def _stream_min_overviews(tmp, shape, land: bool, factors) -> None:
     """Fill the overviews of ``tmp`` as :func:`_write_min_overviews` does, each level from the
     one before read back from the file by bands of rows (a minimum of minima is the minimum),
     so memory stays at a band of the full-resolution grid."""
-    wanted = {(math.ceil(shape[0] / f), math.ceil(shape[1] / f)): f for f in factors}
-    data_dirs, mask_dirs = {1: 1}, {1: 1}
+    data_dirs, mask_dirs = _overview_dirs(tmp, shape, factors)
+    data_dirs[1] = mask_dirs[1] = 1
     with warnings.catch_warnings():
         # an overview directory carries no georeferencing of its own
         warnings.simplefilter("ignore", NotGeoreferencedWarning)
-        k = 2
-        while True:
-            try:
-                with rasterio.open(f"GTIFF_DIR:{k}:{tmp}") as d:
-                    dshape, dtype = d.shape, d.dtypes[0]
-            except RasterioIOError:
-                break
-            if dshape in wanted:
-                (data_dirs if dtype == "float32" else mask_dirs)[wanted[dshape]] = k
-            k += 1
         missing = [f for f in factors if f not in data_dirs or (land and f not in mask_dirs)]
         if missing:
             raise RuntimeError(f"{tmp}: GDAL wrote no overview directory for factors {missing}")

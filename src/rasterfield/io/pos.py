@@ -129,10 +129,7 @@ def write_pos(path, values, grid, tolerance=0.01, adaptive=True, name="size") ->
                          "(16 doubles each, counted in a C int); use adaptive=True, a larger "
                          "tolerance or a coarser grid")
 
-    counts = [0] * 28
-    counts[_SQ_COUNT_INDEX] = count
-    header = (f"$PostFormat\n1.3 1 8\n$EndPostFormat\n$View\n"
-              f"{stored_name} 1 {' '.join(map(str, counts))}\n").encode("ascii")
+    header = _header(stored_name, count)
     with atomic_path(path) as tmp, disk_full_errors(path):
         with open(tmp, "wb") as f:
             f.write(header)
@@ -257,6 +254,14 @@ def _uniform_quads(start, stop, mx):
     return r0, r0 + 1, c0, c0 + 1
 
 
+def _header(stored_name: str, count: int) -> bytes:
+    """The ASCII header of a binary legacy view of ``count`` SQ records."""
+    counts = [0] * 28
+    counts[_SQ_COUNT_INDEX] = count
+    return (f"$PostFormat\n1.3 1 8\n$EndPostFormat\n$View\n"
+            f"{stored_name} 1 {' '.join(map(str, counts))}\n").encode("ascii")
+
+
 def _quad_records(nodes, x, y, r0, r1, c0, c1):
     """The SQ records (float64, shape ``(n, 16)``): x[4], y[4], z[4], v[4] per quadrangle.
 
@@ -323,10 +328,7 @@ def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
     if count > _MAX_SQ:
         raise ValueError(f"{count:,} quadrangles, but gmsh reads at most {_MAX_SQ:,} in one view; "
                          "use a larger tolerance or a coarser [grid] finest")
-    counts = [0] * 28
-    counts[_SQ_COUNT_INDEX] = count
-    header = (f"$PostFormat\n1.3 1 8\n$EndPostFormat\n$View\n"
-              f"{stored_name} 1 {' '.join(map(str, counts))}\n").encode("ascii")
+    header = _header(stored_name, count)
     with atomic_path(path) as tmp, disk_full_errors(path):
         with open(tmp, "wb") as f:
             f.write(header)

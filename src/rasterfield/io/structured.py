@@ -35,6 +35,21 @@ _BLOCK_COLS = 64
 _TILE_ROWS = 512
 
 
+
+def _header(grid) -> np.ndarray:
+    """The file's header for ``grid`` (origin at the first cell centre), after checking that
+    gmsh can count its nodes."""
+    if grid.size > _MAX_NODES:
+        raise ValueError(f"a Structured field holds at most {_MAX_NODES:,} nodes (gmsh counts "
+                         f"them in a C int), the grid has {grid.size:,}")
+    xmin, ymin, _, _ = grid.bounds
+    res = grid.resolution
+    header = np.zeros(1, dtype=_HEADER)
+    header["origin"] = (xmin + res / 2, ymin + res / 2, 0.0)
+    header["spacing"] = (res, res, 1.0)
+    header["counts"] = (grid.nx, grid.ny, 1)
+    return header
+
 def write_structured(path, values, grid) -> dict:
     """Write ``values`` as a binary gmsh Structured-field file, with nodes at the cell centres.
 
@@ -72,15 +87,7 @@ def write_structured(path, values, grid) -> dict:
     values = np.asarray(values)
     check_sizes(values, grid, "gmsh's Structured field does not crop them and breaks sizing "
                               "silently")
-    if grid.size > _MAX_NODES:
-        raise ValueError(f"a Structured field holds at most {_MAX_NODES:,} nodes (gmsh counts "
-                         f"them in a C int), the grid has {grid.size:,}")
-    xmin, ymin, _, _ = grid.bounds
-    res = grid.resolution
-    header = np.zeros(1, dtype=_HEADER)
-    header["origin"] = (xmin + res / 2, ymin + res / 2, 0.0)
-    header["spacing"] = (res, res, 1.0)
-    header["counts"] = (grid.nx, grid.ny, 1)
+    header = _header(grid)
 
     northwards = values[::-1]
     buf = np.empty((_BLOCK_COLS, grid.ny), dtype="<f8")
@@ -204,15 +211,7 @@ def structured_stream(path, grid):
     Raises ValueError for grids with more nodes than gmsh can count, and ``OSError`` (ENOSPC,
     naming ``path``) when the device fills up.
     """
-    if grid.size > _MAX_NODES:
-        raise ValueError(f"a Structured field holds at most {_MAX_NODES:,} nodes (gmsh counts "
-                         f"them in a C int), the grid has {grid.size:,}")
-    xmin, ymin, _, _ = grid.bounds
-    res = grid.resolution
-    header = np.zeros(1, dtype=_HEADER)
-    header["origin"] = (xmin + res / 2, ymin + res / 2, 0.0)
-    header["spacing"] = (res, res, 1.0)
-    header["counts"] = (grid.nx, grid.ny, 1)
+    header = _header(grid)
     with atomic_path(path) as tmp, disk_full_errors(path):
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
         try:
