@@ -121,8 +121,8 @@ class Sources:
         return out
 
     def labels(self, box: Box, members) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """As :func:`rasterfield.rasterize.label_raster` on the cells of ``box`` for the lines
-        at positions ``members`` (line ``members[k]`` has label ``k + 1``): the smallest label
+        """A label raster on the cells of ``box`` for the lines at positions ``members`` (line
+        ``members[k]`` has label ``k + 1``): the smallest label
         through every cell (int32, 0 where none), and the flat indices and largest labels of
         the cells that two of them cross."""
         members = np.asarray(members, np.int64)

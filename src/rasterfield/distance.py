@@ -72,7 +72,7 @@ def nearest_distinct(labels: np.ndarray, grid: Grid, shared_index=None, shared_l
     ----------
     labels : int32 array of ``grid.shape``
         0 where there is no source, ``k >= 1`` on the cells of coastline ``k``
-        (:func:`rasterfield.rasterize.label_raster`). Overwritten, to save 4 B/cell, with the
+        (:meth:`rasterfield._burn.Sources.labels`). Overwritten, to save 4 B/cell, with the
         label of every cell's nearest coastline.
     grid : Grid
     shared_index, shared_label : int arrays (m,), optional

@@ -116,9 +116,9 @@ class FieldWork:
         return self._work.sources().mask(self.window.array, members)
 
     def labels(self, set_name: str):
-        """The coastlines of a set as a label raster on the window's grid, as
-        :func:`rasterfield.rasterize.label_raster` gives it: ``(labels, shared_index,
-        shared_label)``, coastline k of the set labelled k + 1."""
+        """The coastlines of a set as a label raster on the window's grid
+        (:meth:`rasterfield._burn.Sources.labels`): ``(labels, shared_index, shared_label)``,
+        coastline k of the set labelled k + 1."""
         self._rasterised = True
         return self._work.sources().labels(self.window.array,
                                            self._work.inputs.members[set_name])
