@@ -33,14 +33,24 @@ _LAZY = {
 __all__ = sorted([*_LAZY, "build", "compare", "mesh", "size_grid"])
 
 
-def build(config, out, coastlines=None, **kwargs) -> dict:
+def build(config, out, coastlines=None, tiles=None, client=None, workers=2, **kwargs) -> dict:
     """Compute the size field of ``config`` and write every output into ``out``; returns the
     report written to ``build.json`` (see :func:`rasterfield.pipeline.build`).
-    ``coastlines``: in-memory coastlines (see :func:`rasterfield.config.as_config`)."""
+    ``coastlines``: in-memory coastlines (see :func:`rasterfield.config.as_config`);
+    ``tiles``: a tile side (cells) for a tiled build on ``client`` or a LocalCluster of
+    ``workers`` processes (:func:`rasterfield.tiles.build`)."""
     from rasterfield.config import as_config
+
+    config = as_config(config, coastlines)
+    if tiles is not None:
+        from rasterfield.tiles import build as tiled
+
+        return tiled(config, out, tiles, client=client, workers=workers, **kwargs)
+    if client is not None:
+        raise ValueError("client= runs a tiled build: give tiles= too")
     from rasterfield.pipeline import build as _build
 
-    return _build(as_config(config, coastlines), out, **kwargs)
+    return _build(config, out, **kwargs)
 
 
 def mesh(config, out, coastlines=None, **kwargs) -> dict:

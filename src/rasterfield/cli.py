@@ -136,7 +136,7 @@ def main(argv=None) -> int:
 
 
 def _build(config_path, out, pos_tolerance, tiles=None, workers=2, scheduler=None) -> int:
-    from rasterfield.pipeline import build
+    from rasterfield import build
 
     config = load_config(config_path)
     # dask's own INFO lines would drown the build's

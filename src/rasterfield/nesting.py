@@ -148,17 +148,20 @@ def refine_boxes(flag: np.ndarray, margin: int = MARGIN) -> list[Box]:
         margin = 0  # grown once; later rounds only merge
 
 
-def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float) -> list[Window]:
+def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float,
+           level_size) -> list[Window]:
     """Nested refinement windows below the base grid of ``inputs`` whose cells ``flag`` (bool,
     the grid's shape) are under-resolved, recursively, none finer than ``finest`` (CRS units).
     ``active``: per field, where it is not saturated on the base grid (:func:`active_blocks`);
     a window computes only the fields active in it, the others saturate (size_max) there.
+    ``level_size``: how a level's size grid is computed (the pipeline's
+    :func:`rasterfield.pipeline.level_size`, handed in so that this module does not import the
+    pipeline that calls it).
 
     Returns the windows, every parent before its children.
     """
     from rasterfield import criteria
     from rasterfield.inputs import nested_inputs
-    from rasterfield.pipeline import level_size
 
     windows: list[Window] = []
     todo = [(0, inputs.grid, flag, None, active)]

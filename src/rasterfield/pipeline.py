@@ -247,8 +247,8 @@ def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
     # with nesting, the gradation is applied across the levels once they are all known
     level = level_size(inputs, timings, floor, sink=sink, keep_fields=keep_fields,
                        grade=not nest)
-    windows = (nesting.refine(inputs, level.under_resolved, level.active, timings, finest)
-               if nest else [])
+    windows = (nesting.refine(inputs, level.under_resolved, level.active, timings, finest,
+                              level_size) if nest else [])
     if nest and config.size.gradation:
         with timings.stage("gradation"):
             nesting.grade(level.size, inputs.grid, windows, config.size.gradation)
@@ -341,8 +341,7 @@ def _sample(a: np.ndarray, most: int = 4_000_000) -> np.ndarray:
     return a[::step, ::step]
 
 
-def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = True,
-          tiles: int | None = None, client=None, workers: int = 2) -> dict:
+def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = True) -> dict:
     """Compute the size field of ``config`` and write every output into ``out_dir``.
 
     Outputs (:func:`rasterfield.layout.build_files`): ``size.tif``, ``fields/<name>.tif``,
@@ -351,27 +350,15 @@ def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = Tru
     (:func:`rasterfield.transaction.writing`): a reader sees the previous complete build or this
     one, the outputs of the previous build that this one does not write (and the mesh and
     compare files that depended on it) are removed, files rasterfield did not write stay, and a
-    failed or killed build leaves the folder as it was.
-
-    With ``tiles`` (a tile side in cells) the grid is computed tile by tile on a
-    dask.distributed cluster, ``client`` or a LocalCluster of ``workers`` processes
-    (:func:`rasterfield.tiles.write_tiled_build`), with the same outputs and commit.
+    failed or killed build leaves the folder as it was. (Tiled builds:
+    :func:`rasterfield.tiles.build`.)
 
     Returns the report that is written to ``build.json``.
     """
     from rasterfield.transaction import writing
 
-    if client is not None and tiles is None:
-        raise ValueError("client= runs a tiled build: give tiles= too")
     with writing(out_dir, owns=layout.is_build_output) as stage:
-        if tiles is not None:
-            from rasterfield.tiles import write_tiled_build
-
-            report = write_tiled_build(config, stage, tiles, client=client, workers=workers,
-                                       pos_tolerance=pos_tolerance, plot=plot)
-        else:
-            report = write_build(config, stage, pos_tolerance, plot)
-    return report
+        return write_build(config, stage, pos_tolerance, plot)
 
 
 ISLAND_PASSES = 4

@@ -317,6 +317,18 @@ def _peak() -> int:
     return peak_memory()
 
 
+def build(config: Config, out_dir, tiles: int, client=None, workers: int = 2,
+          pos_tolerance: float = 0.01, plot: bool = True) -> dict:
+    """:func:`rasterfield.pipeline.build` tile by tile on a dask.distributed cluster: ``client``,
+    or a LocalCluster of ``workers`` processes (:func:`write_tiled_build`), with the same
+    outputs and the same one-step commit."""
+    from rasterfield.transaction import writing
+
+    with writing(out_dir, owns=layout.is_build_output) as stage:
+        return write_tiled_build(config, stage, tiles, client=client, workers=workers,
+                                 pos_tolerance=pos_tolerance, plot=plot)
+
+
 def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: int = 2,
                       pos_tolerance: float = 0.01, plot: bool = True,
                       outputs=None) -> dict:

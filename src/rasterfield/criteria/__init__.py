@@ -19,7 +19,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from rasterfield.config import ConfigError, FieldConfig, check_number, check_string
+from typing import TYPE_CHECKING
+
+from rasterfield._validate import ConfigError, check_number, check_string
+
+if TYPE_CHECKING:
+    from rasterfield.config import FieldConfig
 
 
 @dataclass(frozen=True)

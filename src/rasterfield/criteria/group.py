@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from rasterfield.config import ConfigError
+from rasterfield._validate import ConfigError
 from rasterfield.criteria import Criterion, Key
 from rasterfield.criteria._cutoff import exact_width, nearest_outside, width_criterion
 
