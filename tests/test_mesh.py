@@ -333,3 +333,27 @@ def test_a_bad_window_is_refused_before_meshing_and_writes_nothing(tmp_path, win
     with pytest.raises(MeshError, match=match):
         run_mesh(cfg, tmp_path / "out", window=window)
     assert not (tmp_path / "out").exists()
+
+
+def test_threshold_background_follows_the_ramp_of_the_distance_to_the_coast(tmp_path):
+    """gmsh's own Distance + Threshold fields (the peer of the benchmarks): edge lengths follow
+    the ramp of the analytic distance to a straight coast; an unknown background is refused."""
+    from rasterfield.config import FieldConfig
+
+    grid = Grid.from_bounds((0, 0, 10000, 10000), 100.0, CRS)
+    size = np.full(grid.shape, 800.0, np.float32)
+    land = np.array([shapely.box(-1000, -1000, 11000, 2000)], dtype=object)  # coast at y = 2000
+    geometry = sea_geometry(_as_coastlines(land, ["shore"], "test"), size, grid,
+                            corner_angle=None)
+    fc = FieldConfig("coast", "proximity", 0.0, 4000.0, 100.0, 800.0)
+    mesh = mesh_sea(geometry, size, grid, tmp_path / "mesh.msh", background="threshold",
+                    proximity=fc)
+    e = mesh.edges()
+    mid = (mesh.xy[e[:, 0]] + mesh.xy[e[:, 1]]) / 2
+    length = np.hypot(*(mesh.xy[e[:, 1]] - mesh.xy[e[:, 0]]).T)
+    ramp_ = np.clip(100.0 + (mid[:, 1] - 2000.0) * 700.0 / 4000.0, 100.0, 800.0)
+    assert 0.8 < np.median(length / ramp_) < 1.25
+    near, far = mid[:, 1] < 2300, mid[:, 1] > 7000
+    assert length[near].mean() < 0.35 * length[far].mean()
+    with pytest.raises(MeshError, match="background must be one of"):
+        mesh_sea(geometry, size, grid, tmp_path / "x.msh", background="nope")
