@@ -161,7 +161,7 @@ def label_boundary(triangles, coast_edges) -> tuple[np.ndarray, np.ndarray]:
     ----------
     triangles : array_like of int, shape (m, 3)
     coast_edges : array_like of int, shape (c, 2)
-        Node pairs of the coast's 1D elements (``Mesh.boundary`` of :mod:`rasterfield.mesh`).
+        Node pairs of the coast's 1D elements (``Mesh.boundary`` of :mod:`rasterfield.mesh_report`).
 
     Returns
     -------
