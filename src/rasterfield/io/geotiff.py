@@ -78,18 +78,9 @@ def write_geotiff(path, values: np.ndarray, grid: Grid, description: str = "", *
         if land.shape != grid.shape:
             raise ValueError(f"{path}: land mask of shape {land.shape} does not match the grid "
                              f"{grid.shape}")
-    units = units or grid.crs.linear_units or "CRS units"
-    tiled = grid.nx >= _TILE and grid.ny >= _TILE
-    profile = dict(driver="GTiff", width=grid.nx, height=grid.ny, count=1, dtype="float32",
-                   crs=grid.crs, transform=grid.transform, compress="deflate", predictor=3,
-                   zlevel=1, tiled=tiled, blockxsize=_TILE, blockysize=_TILE,
-                   BIGTIFF="IF_SAFER")
     factors = _overview_factors(grid.shape) if max(grid.shape) > overviews_above else []
     with atomic_path(path) as tmp, disk_full_errors(path):
-        with rasterio.open(tmp, "w", **profile) as dst:
-            dst.units = (units,)
-            dst.update_tags(1, units=units)
-            dst.set_band_description(1, f"{description} ({units})" if description else units)
+        with _create(tmp, grid, description, units) as dst:
             if land is not None:
                 for r in range(0, grid.ny, _ROWS):
                     sea = ~land[r:r + _ROWS]
@@ -108,6 +99,21 @@ def write_geotiff(path, values: np.ndarray, grid: Grid, description: str = "", *
             _write_min_overviews(tmp, values, land, factors)
         if is_disk_full(path):
             raise disk_full_error(path)
+
+
+def _create(tmp, grid: Grid, description: str, units: str | None):
+    """A new tiled, DEFLATE-compressed float32 GeoTIFF of ``grid`` at ``tmp`` (open for
+    writing), its units and description set."""
+    units = units or grid.crs.linear_units or "CRS units"
+    tiled = grid.nx >= _TILE and grid.ny >= _TILE
+    dst = rasterio.open(tmp, "w", driver="GTiff", width=grid.nx, height=grid.ny, count=1,
+                        dtype="float32", crs=grid.crs, transform=grid.transform,
+                        compress="deflate", predictor=3, zlevel=1, tiled=tiled,
+                        blockxsize=_TILE, blockysize=_TILE, BIGTIFF="IF_SAFER")
+    dst.units = (units,)
+    dst.update_tags(1, units=units)
+    dst.set_band_description(1, f"{description} ({units})" if description else units)
+    return dst
 
 
 def read_geotiff(path) -> tuple[np.ndarray, Grid]:
@@ -249,18 +255,9 @@ def geotiff_stream(path, grid: Grid, description: str = "", *, units: str | None
     ValueError) and nothing failed (then no file is left). Raises ``OSError`` (ENOSPC, naming
     ``path``) when the device fills up.
     """
-    units = units or grid.crs.linear_units or "CRS units"
-    tiled = grid.nx >= _TILE and grid.ny >= _TILE
-    profile = dict(driver="GTiff", width=grid.nx, height=grid.ny, count=1, dtype="float32",
-                   crs=grid.crs, transform=grid.transform, compress="deflate", predictor=3,
-                   zlevel=1, tiled=tiled, blockxsize=_TILE, blockysize=_TILE,
-                   BIGTIFF="IF_SAFER")
     factors = _overview_factors(grid.shape) if max(grid.shape) > overviews_above else []
     with atomic_path(path) as tmp, disk_full_errors(path):
-        with rasterio.open(tmp, "w", **profile) as dst:
-            dst.units = (units,)
-            dst.update_tags(1, units=units)
-            dst.set_band_description(1, f"{description} ({units})" if description else units)
+        with _create(tmp, grid, description, units) as dst:
             if land:
                 # the mask band must exist before the overviews, for GDAL to give it overviews
                 for r in range(0, grid.ny, _ROWS):
