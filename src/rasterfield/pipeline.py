@@ -242,11 +242,20 @@ def size_grid(config: Config, keep_fields: bool = False, sink=None, inputs=None,
     timings = timings or Timings()
     inputs = inputs or prepare(config, timings)
     floor = floor_of(config, inputs.grid)
-    finest = nesting.finest_of(config, inputs.grid)
     nest = nest and nesting.nests(config, inputs.grid)
     # with nesting, the gradation is applied across the levels once they are all known
     level = level_size(inputs, timings, floor, sink=sink, keep_fields=keep_fields,
                        grade=not nest)
+    return _with_windows(config, inputs, timings, level, floor, nest)
+
+
+def _with_windows(config: Config, inputs: Inputs, timings: Timings, level: "LevelSize",
+                  floor: float, nest: bool) -> SizeGrid:
+    """The size grid of a computed base level and, with ``nest``, its nested refinement
+    windows (graded across the levels)."""
+    from rasterfield import nesting
+
+    finest = nesting.finest_of(config, inputs.grid)
     windows = (nesting.refine(inputs, level.under_resolved, level.active, timings, finest,
                               level_size) if nest else [])
     if nest and config.size.gradation:
@@ -381,14 +390,21 @@ def settled_size_grid(config: Config, inputs: Inputs, timings: Timings, sink=Non
     """
     from rasterfield.geometry import too_small_islands
     from rasterfield.inputs import without
+    from rasterfield.nesting import nests
 
     dropped, passes = [], 0
     bounds = config.mesh.bounds or inputs.grid.bounds
+    floor = floor_of(config, inputs.grid)
+    nest = nests(config, inputs.grid)
     while True:
         # the base level settles the islands; nested windows follow once, on the islands kept
-        result = size_grid(config, sink=sink, inputs=inputs, timings=timings, nest=False)
+        level = level_size(inputs, timings, floor, sink=sink, grade=not nest)
         passes += 1
-        small = too_small_islands(inputs.coastlines, result.size, inputs.grid, bounds,
+        size = level.size
+        if nest and config.size.gradation:
+            # the islands are judged by the base level graded on its own, as without nesting
+            size = gradation(size.copy(), inputs.grid.resolution, config.size.gradation)
+        small = too_small_islands(inputs.coastlines, size, inputs.grid, bounds,
                                   config.mesh.min_island_area)
         # coastlines named in a set are kept: a field was asked for them
         small = np.setdiff1d(small, np.concatenate([np.empty(0, np.int64),
@@ -399,10 +415,7 @@ def settled_size_grid(config: Config, inputs: Inputs, timings: Timings, sink=Non
         log.info("%d island(s) too small for the size field are dropped; computing the size "
                  "grid again without them", small.size)
         inputs = without(inputs, small, ISLANDS_DROPPED)
-    from rasterfield.nesting import nests
-
-    if nests(config, inputs.grid):
-        result = size_grid(config, inputs=inputs, timings=timings)
+    result = _with_windows(config, inputs, timings, level, floor, nest)
     return result, inputs, {"dropped": len(dropped), "dropped_ids": dropped, "passes": passes,
                             "settled": not small.size,
                             "still_too_small": [inputs.coastlines.ids[k] for k in small]}
