@@ -132,9 +132,7 @@ def write_pos(path, values, grid, tolerance=0.01, adaptive=True, name="size") ->
     header = _header(stored_name, count)
     with atomic_path(path) as tmp, disk_full_errors(path):
         with open(tmp, "wb") as f:
-            f.write(header)
-            np.array([1], dtype="<i4").tofile(f)
-            np.array([0.0], dtype="<f8").tofile(f)
+            _begin(f, header)
             with progress(count, f"write {Path(path).name}", unit="quadrangles") as bar:
                 for start in range(0, count, _WRITE_CHUNK):
                     stop = min(start + _WRITE_CHUNK, count)
@@ -254,6 +252,14 @@ def _uniform_quads(start, stop, mx):
     return r0, r0 + 1, c0, c0 + 1
 
 
+def _begin(f, header: bytes) -> None:
+    """Start a binary legacy view: its header, then the binary check (int 1) and the one time
+    step (double 0.0); the SQ records follow."""
+    f.write(header)
+    np.array([1], dtype="<i4").tofile(f)
+    np.array([0.0], dtype="<f8").tofile(f)
+
+
 def _header(stored_name: str, count: int) -> bytes:
     """The ASCII header of a binary legacy view of ``count`` SQ records."""
     counts = [0] * 28
@@ -331,9 +337,7 @@ def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
     header = _header(stored_name, count)
     with atomic_path(path) as tmp, disk_full_errors(path):
         with open(tmp, "wb") as f:
-            f.write(header)
-            np.array([1], dtype="<i4").tofile(f)
-            np.array([0.0], dtype="<f8").tofile(f)
+            _begin(f, header)
             for records in parts:
                 records.tofile(f)
             f.write(b"\n$EndView\n")
@@ -498,9 +502,7 @@ def pos_stream(path, name="size"):
     header = (head + " ".join(counts) + "\n").encode("ascii")
     with atomic_path(path) as tmp, disk_full_errors(path):
         with open(tmp, "wb") as f:
-            f.write(header)
-            np.array([1], dtype="<i4").tofile(f)
-            np.array([0.0], dtype="<f8").tofile(f)
+            _begin(f, header)
             stream = PosStream(f, path)
             yield stream
             f.write(b"\n$EndView\n")
