@@ -140,11 +140,9 @@ def test_reported_max_rel_error_equals_recomputation_over_the_quads_gmsh_read(
                                                     rel=1e-9, abs=1e-15)
 
 
-def test_checking_and_writing_in_small_pieces_keeps_the_report_exact(
-        session, tmp_path, monkeypatch):
-    """The piecewise paths (a block cut into row ranges, quads written in chunks) that only
-    grids of thousands of cells reach, forced on a small grid."""
-    monkeypatch.setattr(pos, "_PIECE_NODES", 5)
+def test_writing_in_small_pieces_keeps_the_report_exact(session, tmp_path, monkeypatch):
+    """The piecewise path (quads written in chunks) that only grids of thousands of cells
+    reach, forced on a small grid."""
     monkeypatch.setattr(pos, "_WRITE_CHUNK", 7)
     grid = make_grid(33, 50)
     values = smooth_sizes(grid)

@@ -96,9 +96,10 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from rasterfield import progress
+    from rasterfield import _hugepages, progress
     from rasterfield.transaction import FolderBusy
 
+    _hugepages.follow_environment()
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="%(asctime)s %(levelname)s %(message)s", datefmt="%H:%M:%S")

@@ -110,11 +110,10 @@ def active_blocks(result, block: int = ACTIVE_BLOCK) -> np.ndarray:
     over it, without keeping every field's grid."""
     f = result.criterion
     ny, nx = f.shape
-    by, bx = -(-ny // block), -(-nx // block)
-    out = np.zeros((by, bx), bool)
-    rows, cols = np.nonzero(f < np.float32(result.config.f_max))
-    out[rows // block, cols // block] = True
-    return out
+    out = np.zeros((-(-ny // block), nx), bool)
+    for k, r in enumerate(range(0, ny, block)):  # a band of rows at a time: no grid-sized copy
+        np.any(f[r:r + block] < np.float32(result.config.f_max), axis=0, out=out[k])
+    return np.logical_or.reduceat(out, np.arange(0, nx, block), axis=1)
 
 
 def _active_in(active: np.ndarray, box: Box, block: int = ACTIVE_BLOCK) -> bool:

@@ -108,8 +108,9 @@ def _create(tmp, grid: Grid, description: str, units: str | None):
     tiled = grid.nx >= _TILE and grid.ny >= _TILE
     dst = rasterio.open(tmp, "w", driver="GTiff", width=grid.nx, height=grid.ny, count=1,
                         dtype="float32", crs=grid.crs, transform=grid.transform,
-                        compress="deflate", predictor=3, zlevel=1, tiled=tiled,
-                        blockxsize=_TILE, blockysize=_TILE, BIGTIFF="IF_SAFER")
+                        compress="deflate", predictor=2, zlevel=1, tiled=tiled,
+                        blockxsize=_TILE, blockysize=_TILE, BIGTIFF="IF_SAFER",
+                        num_threads="ALL_CPUS")  # blocks compressed in parallel, same bytes
     dst.units = (units,)
     dst.update_tags(1, units=units)
     dst.set_band_description(1, f"{description} ({units})" if description else units)
@@ -200,22 +201,17 @@ def _min_pyramid(values, land, levels):
 
 def _halve(values, land):
     """Minimum of each 2 x 2 block, over its sea cells where it has any (``land`` True = land,
-    cells beyond the edge count as land), and whether the block is all land."""
-    v = np.asarray(values, dtype=np.float32)
-    py, px = v.shape[0] % 2, v.shape[1] % 2
-    if py or px:
-        v = np.pad(v, ((0, py), (0, px)), constant_values=np.inf)
-    quads = (v[0::2, 0::2], v[0::2, 1::2], v[1::2, 0::2], v[1::2, 1::2])
-    every = np.minimum(np.minimum(quads[0], quads[1]), np.minimum(quads[2], quads[3]))
-    if land is None:
-        return every, None
-    if py or px:
-        land = np.pad(land, ((0, py), (0, px)), constant_values=True)
-    lq = (land[0::2, 0::2], land[0::2, 1::2], land[1::2, 0::2], land[1::2, 1::2])
-    all_land = lq[0] & lq[1] & lq[2] & lq[3]
-    sea = [np.where(q, np.float32(np.inf), x) for q, x in zip(lq, quads)]
-    sea_min = np.minimum(np.minimum(sea[0], sea[1]), np.minimum(sea[2], sea[3]))
-    return np.where(all_land, every, sea_min), all_land
+    cells beyond the edge count as land), and whether the block is all land (None without
+    ``land``)."""
+    from rasterfield.io._kernels import halve
+
+    v = np.ascontiguousarray(values, dtype=np.float32)
+    shape = (-(-v.shape[0] // 2), -(-v.shape[1] // 2))
+    low, all_land = np.empty(shape, np.float32), np.empty(shape, bool)
+    has_land = land is not None
+    halve(v, np.ascontiguousarray(land, dtype=bool) if has_land else np.zeros((1, 1), bool),
+          has_land, low, all_land)
+    return low, all_land if has_land else None
 
 
 class GeoTiffStream:

@@ -47,9 +47,7 @@ _MAX_SQ = (2**31 - 1) // _DOUBLES_PER_SQ
 # (SP VP TP SL VL TL ST VT TT SQ ...).
 _SQ_COUNT_INDEX = 9
 
-# Nodes checked at once in the quadtree (4 Mi nodes: a few 32 MiB temporaries), and
-# quadrangles per write (256 Ki quadrangles: 32 MiB), so memory stays bounded on any grid.
-_PIECE_NODES = 1 << 22
+# Quadrangles per write (256 Ki quadrangles: 32 MiB), so memory stays bounded on any grid.
 _WRITE_CHUNK = 1 << 18
 
 
@@ -199,7 +197,7 @@ def _quadtree(nodes, x, y, tolerance):
         if level == 0:
             found.append((r0, r1, c0, c1))
             break
-        err = _block_errors(nodes, x, y, s, r0, r1, c0, c1)
+        err = _block_errors(nodes, x, y, r0, r1, c0, c1, tolerance)
         ok = err <= tolerance
         if ok.any():
             max_err = max(max_err, float(err[ok].max()))
@@ -212,36 +210,15 @@ def _quadtree(nodes, x, y, tolerance):
     return r0, r1, c0, c1, max_err
 
 
-def _block_errors(nodes, x, y, s, r0, r1, c0, c1):
-    """Largest ``|bilinear - value| / value`` over the nodes of each block of level ``s``.
+def _block_errors(nodes, x, y, r0, r1, c0, c1, tolerance):
+    """Largest ``|bilinear - value| / value`` over the nodes of each block
+    (:func:`rasterfield.io._kernels.block_errors`), or a value above ``tolerance`` for a block
+    that exceeds it. Block ``k`` spans node rows ``r0[k]..r1[k]`` and columns ``c0[k]..c1[k]``
+    (ends included, at most ``s + 1`` each)."""
+    from rasterfield.io._kernels import block_errors
 
-    Block ``k`` spans node rows ``r0[k]..r1[k]`` and columns ``c0[k]..c1[k]`` (ends included,
-    at most ``s + 1`` each). The blocks are gathered as ``(blocks, s + 1, s + 1)`` arrays, a
-    truncated block repeating its last row or column, in pieces of at most ``_PIECE_NODES``
-    nodes (a large block is cut into row ranges), so memory stays bounded.
-    """
-    err = np.zeros(r0.size)
-    span = np.arange(s + 1)
-    blocks_per_piece = max(1, _PIECE_NODES // (s + 1) ** 2)
-    rows_per_piece = max(1, _PIECE_NODES // (s + 1))
-    for a in range(0, r0.size, blocks_per_piece):
-        b = slice(a, a + blocks_per_piece)
-        rn, rs, cw, ce = r0[b, None], r1[b, None], c0[b, None], c1[b, None]
-        cols = np.minimum(cw + span, ce)
-        tx = (x[cols] - x[cw]) / (x[ce] - x[cw])
-        # interpolate along x on the northern and southern edges, then along y between them;
-        # a + (b - a) t is exact where a == b, so constant blocks merge even at tolerance 0
-        north = nodes[rn, cw] + (nodes[rn, ce] - nodes[rn, cw]) * tx
-        south = nodes[rs, cw] + (nodes[rs, ce] - nodes[rs, cw]) * tx
-        for lo in range(0, s + 1, rows_per_piece):
-            rows = np.minimum(rn + span[lo:lo + rows_per_piece], rs)
-            ty = ((y[rows] - y[rn]) / (y[rs] - y[rn]))[:, :, None]
-            rel = north[:, None, :] + (south - north)[:, None, :] * ty
-            exact = nodes[rows[:, :, None], cols[:, None, :]]
-            rel -= exact
-            np.abs(rel, out=rel)
-            rel /= exact
-            err[b] = np.maximum(err[b], rel.max(axis=(1, 2)))
+    err = np.empty(r0.size)
+    block_errors(nodes, x, y, r0, r1, c0, c1, float(tolerance), err)
     return err
 
 
