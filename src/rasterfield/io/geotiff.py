@@ -11,6 +11,7 @@ sizes are small.
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import warnings
 from pathlib import Path
@@ -173,11 +174,34 @@ def _write_min_overviews(tmp, values, land, factors) -> None:
         if missing:
             raise RuntimeError(f"{tmp}: GDAL wrote no overview directory for factors {missing}")
         for f, low, all_land in _min_pyramid(values, land, len(factors)):
-            with rasterio.open(f"GTIFF_DIR:{data_dirs[f]}:{tmp}", "r+") as dst:
+            with _open_dir(data_dirs[f], tmp) as dst:
                 dst.write(low, 1)
             if land is not None:
-                with rasterio.open(f"GTIFF_DIR:{mask_dirs[f]}:{tmp}", "r+") as dst:
+                with _open_dir(mask_dirs[f], tmp) as dst:
                     dst.write((~all_land).view(np.uint8) * np.uint8(255), 1)
+
+
+class _DirWarning(logging.Filter):
+    """GDAL warns "Opening a specific TIFF directory is not supported in update mode.
+    Switching to read-only" for every ``GTIFF_DIR`` opened for update, yet writes the
+    directory (``tests/test_geotiff.py`` reads every overview back against a brute-force
+    minimum): the message is dropped, nothing else."""
+
+    def filter(self, record):
+        return "specific TIFF directory is not supported in update" not in record.getMessage()
+
+
+@contextlib.contextmanager
+def _open_dir(index: int, tmp):
+    """Image file directory ``index`` of the TIFF ``tmp``, open for writing."""
+    logger = logging.getLogger("rasterio._env")
+    quiet = _DirWarning()
+    logger.addFilter(quiet)
+    try:
+        with rasterio.open(f"GTIFF_DIR:{index}:{tmp}", "r+") as dst:
+            yield dst
+    finally:
+        logger.removeFilter(quiet)
 
 
 def _min_pyramid(values, land, levels):
@@ -307,7 +331,7 @@ def _halve_level(tmp, previous, f, data_dirs, mask_dirs, part) -> None:
         if mask_dirs is not None:
             msrc = src if previous == 1 else stack.enter_context(
                 rasterio.open(at(previous, mask_dirs)))
-        dst = stack.enter_context(rasterio.open(f"GTIFF_DIR:{target}:{tmp}", "r+"))
+        dst = stack.enter_context(_open_dir(target, tmp))
         for r in range(0, src.height, _ROWS):  # _ROWS is even: bands halve exactly
             w = Window(0, r, src.width, min(_ROWS, src.height - r))
             is_land = None

@@ -117,7 +117,7 @@ def write_pos(path, values, grid, tolerance=0.01, adaptive=True, name="size") ->
 
     nodes, x, y = _padded_lattice(values, grid)
     if adaptive:
-        r0, r1, c0, c1, max_err = _quadtree(nodes, x, y, tolerance)
+        r0, r1, c0, c1, max_err, _ = _quadtree(nodes, x, y, tolerance)
         count = r0.size
     else:
         count = (nodes.shape[0] - 1) * (nodes.shape[1] - 1)
@@ -170,7 +170,7 @@ def _padded_lattice(values, grid):
     return nodes, x, y
 
 
-def _quadtree(nodes, x, y, tolerance):
+def _quadtree(nodes, x, y, tolerance, holes=()):
     """Blocks of lattice cells whose corner bilinear interpolation is within ``tolerance``.
 
     Top-down: a block of level ``s`` (a power of two, in lattice cells) starts at a multiple of
@@ -178,36 +178,62 @@ def _quadtree(nodes, x, y, tolerance):
     holds, its edges included; a block that passes is written, one that fails is split into its
     (up to) four children. Blocks of one cell are exact and always pass.
 
+    ``holes`` (``(xmin, ymin, xmax, ymax)`` each, CRS units) are left out: a block inside one is
+    dropped, a block that meets one is split, down to the unit cells that a hole's edge runs
+    through, which are returned apart (``crossing``) for :func:`_cut_at_holes`.
+
     Returns
     -------
     r0, r1, c0, c1 : ndarray of int64
         Node indices of the blocks' northern and southern rows, western and eastern columns.
     max_err : float
         Largest relative error over the nodes of all the blocks.
+    crossing : (ndarray, ndarray)
+        Row and column (node indices of the north-west corner) of the unit cells crossed by a
+        hole's edge.
     """
     my, mx = nodes.shape[0] - 1, nodes.shape[1] - 1
     top = max(1, math.ceil(math.log2(max(my, mx))))
     bi = bj = np.zeros(1, dtype=np.int64)
+    holes = np.asarray(holes, float).reshape(-1, 4)
     found = []
     max_err = 0.0
     for level in range(top, -1, -1):
         s = 1 << level
         r0, c0 = bi * s, bj * s
         r1, c1 = np.minimum(r0 + s, my), np.minimum(c0 + s, mx)
+        inside, meets = _against(holes, x[c0], x[c1], y[r1], y[r0])
+        if inside.any():
+            r0, r1, c0, c1, bi, bj, meets = (a[~inside] for a in (r0, r1, c0, c1, bi, bj, meets))
         if level == 0:
-            found.append((r0, r1, c0, c1))
+            found.append((r0[~meets], r1[~meets], c0[~meets], c1[~meets]))
+            crossing = (r0[meets], c0[meets])
             break
-        err = _block_errors(nodes, x, y, r0, r1, c0, c1, tolerance)
+        err = np.full(r0.size, np.inf)
+        free = ~meets
+        err[free] = _block_errors(nodes, x, y, r0[free], r1[free], c0[free], c1[free],
+                                  tolerance)
         ok = err <= tolerance
         if ok.any():
             max_err = max(max_err, float(err[ok].max()))
         found.append((r0[ok], r1[ok], c0[ok], c1[ok]))
         bi = (2 * bi[~ok, None] + np.array([0, 0, 1, 1])).ravel()
         bj = (2 * bj[~ok, None] + np.array([0, 1, 0, 1])).ravel()
-        inside = (bi * (s // 2) < my) & (bj * (s // 2) < mx)
-        bi, bj = bi[inside], bj[inside]
+        keep = (bi * (s // 2) < my) & (bj * (s // 2) < mx)
+        bi, bj = bi[keep], bj[keep]
     r0, r1, c0, c1 = (np.concatenate(parts) for parts in zip(*found))
-    return r0, r1, c0, c1, max_err
+    return r0, r1, c0, c1, max_err, crossing
+
+
+def _against(holes, bx0, bx1, by0, by1):
+    """Which blocks (bounds ``bx0..bx1`` x ``by0..by1``) lie inside a hole, and which meet one
+    (overlap it with a positive area) without lying inside any."""
+    inside = np.zeros(bx0.size, bool)
+    meets = np.zeros(bx0.size, bool)
+    for hx0, hy0, hx1, hy1 in holes:
+        inside |= (bx0 >= hx0) & (bx1 <= hx1) & (by0 >= hy0) & (by1 <= hy1)
+        meets |= (bx0 < hx1) & (bx1 > hx0) & (by0 < hy1) & (by1 > hy0)
+    return inside, meets & ~inside
 
 
 def _block_errors(nodes, x, y, r0, r1, c0, c1, tolerance):
@@ -270,9 +296,10 @@ def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
     level stop at the bounds of its child windows, which the children's own quadrangles fill
     (their lattice is padded to their bounds); so every point of the base grid's bounds lies in
     the quadrangles of exactly one level, the finest one there, and gmsh's PostView field needs
-    nothing else. A quadrangle that crosses a child's edge is cut into unit lattice cells and
-    those that cross it into the rectangles on either side of the edge, keeping the outer ones
-    with the level's bilinear values at their corners (exact: no error added).
+    nothing else. The quadtree drops the blocks inside a child and splits those that meet one,
+    down to the unit lattice cells that a child's edge runs through; those are cut into the
+    rectangles on either side of the edge, keeping the outer ones with the level's bilinear
+    values at their corners (exact: no error added).
 
     Parameters
     ----------
@@ -301,10 +328,10 @@ def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
         check_sizes(values, grid, "gmsh's PostView field crops sizes <= 0 (CropNegativeValues) "
                                   "and NaN or infinite sizes break the sizing")
         nodes, x, y = _padded_lattice(values, grid)
-        r0, r1, c0, c1, max_err = _quadtree(nodes, x, y, tolerance)
+        r0, r1, c0, c1, max_err, crossing = _quadtree(nodes, x, y, tolerance, holes)
         records = _quad_records(nodes, x, y, r0, r1, c0, c1)
-        if holes:
-            records = _outside_holes(records, nodes, x, y, r0, r1, c0, c1, holes)
+        if crossing[0].size:
+            records = np.concatenate([records, _cut_at_holes(nodes, x, y, *crossing, holes)])
         parts.append(records)
         per_level.append({"cells": int(len(records)), "max_rel_error": float(max_err)})
     count = sum(len(p) for p in parts)
@@ -324,25 +351,12 @@ def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
             "tolerance": tolerance, "levels": per_level}
 
 
-def _outside_holes(records, nodes, x, y, r0, r1, c0, c1, holes):
-    """The SQ records of the blocks ``r0..c1`` with the parts inside ``holes`` taken out (see
+def _cut_at_holes(nodes, x, y, i, j, holes):
+    """The SQ records of the unit lattice cells (north-west node ``i``, ``j``) that the edges
+    of ``holes`` run through, cut at those edges (up to 3 x 3 rectangles each), without the
+    rectangles inside a hole: the level's bilinear values at their corners, so exact (see
     :func:`write_nested_pos`)."""
     holes = np.asarray(holes, float).reshape(-1, 4)
-    bx0, bx1 = x[c0], x[c1]
-    by0, by1 = y[r1], y[r0]  # south, north
-    hit = np.zeros(len(records), bool)
-    for hx0, hy0, hx1, hy1 in holes:
-        hit |= (bx0 < hx1) & (bx1 > hx0) & (by0 < hy1) & (by1 > hy0)
-    keep = [records[~hit]]
-    # the blocks that meet a hole, as unit lattice cells
-    rr, cc = [], []
-    for a, b, c, d in zip(r0[hit], r1[hit], c0[hit], c1[hit]):
-        i, j = np.meshgrid(np.arange(a, b), np.arange(c, d), indexing="ij")
-        rr.append(i.ravel())
-        cc.append(j.ravel())
-    if not rr:
-        return records
-    i, j = np.concatenate(rr), np.concatenate(cc)
     ux0, ux1, uy0, uy1 = x[j], x[j + 1], y[i + 1], y[i]
     # cut each unit cell at the hole edges that run through it: up to 3 x 3 rectangles
     xs = [ux0, ux1]
@@ -382,7 +396,7 @@ def _outside_holes(records, nodes, x, y, r0, r1, c0, c1, holes):
             rec[:, 14] = value(sx1, sy1)
             rec[:, 15] = value(sx0, sy1)
             out.append(rec)
-    return np.concatenate(keep + out)
+    return np.concatenate(out) if out else np.zeros((0, _DOUBLES_PER_SQ), "<f8")
 
 
 def tile_quads(values, grid, box, tolerance=0.01) -> tuple[np.ndarray, float]:
@@ -432,7 +446,7 @@ def tile_quads(values, grid, box, tolerance=0.01) -> tuple[np.ndarray, float]:
     nodes = np.pad(values.astype(np.float64, copy=False), pad, mode="edge")
     x = np.concatenate(([xmin] if pad[1][0] else [], x, [xmax] if pad[1][1] else []))
     y = np.concatenate(([ymax] if pad[0][0] else [], y, [ymin] if pad[0][1] else []))
-    r0q, r1q, c0q, c1q, max_err = _quadtree(nodes, x, y, float(tolerance))
+    r0q, r1q, c0q, c1q, max_err, _ = _quadtree(nodes, x, y, float(tolerance))
     return _quad_records(nodes, x, y, r0q, r1q, c0q, c1q), max_err
 
 
