@@ -96,10 +96,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from rasterfield import _hugepages, progress
+    from rasterfield import _process, progress
     from rasterfield.transaction import FolderBusy
 
-    _hugepages.follow_environment()
+    if argv is None:  # the command's own process (console script, python -m)
+        _process.setup()
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="%(asctime)s %(levelname)s %(message)s", datefmt="%H:%M:%S")

@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pyogrio
 import shapely
 from pyproj import CRS as ProjCRS
 from pyproj import Transformer
@@ -76,6 +75,8 @@ def vector_info(path: Path, layer=None) -> dict:
     the file when it is missing or not a vector file."""
     if not path.exists():
         raise CoastlineError(f"coastline file not found: {path}")
+    import pyogrio  # on first use, not at import: see rasterfield._process
+
     try:
         return pyogrio.read_info(path, layer=layer)
     except Exception as exc:
@@ -115,6 +116,8 @@ def read_coastlines(path, target_crs, id_field: str | None = None, crs=None,
         raise CoastlineError(
             f"{path}: [coastlines] id = {id_field!r} is not an attribute of the file; "
             f"attributes: {fields}")
+    import pyogrio
+
     _, _, wkb, values = pyogrio.raw.read(path, layer=layer,
                                          columns=[id_field] if id_field else [])
     n = len(wkb)

@@ -434,48 +434,53 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
 
     folder = Path(folder)
     t_start = time.perf_counter()
-
-    def sink(result: FieldResult):
-        with timings.stage(f"write field {result.config.name!r}"):
-            write_geotiff(folder / layout.criterion_tif(result.config.name), result.criterion,
-                          grid, f"criterion {result.config.criterion}", land=land)
-            write_geotiff(folder / layout.field_tif(result.config.name), result.size, grid,
-                          "size", land=land)
-
     timings = Timings()
     inputs = prepare(config, timings)
     grid = inputs.grid
     # land is masked in the GeoTIFFs (values kept: gmsh interpolates across the coast)
     land = land_mask(inputs.coastlines, grid) if inputs.coastlines is not None else None
-    result, inputs, islands = settled_size_grid(config, inputs, timings, sink)
-    size = result.size
-    with timings.stage("write size.tif"):
-        write_geotiff(folder / layout.SIZE_TIF, size, grid, "size", land=land)
-    with timings.stage("write size.structured"):
-        write_structured(folder / layout.SIZE_STRUCTURED, size, grid)
-    windows = result.windows
-    window_files = []
-    for k, w in enumerate(windows):
-        window_files.append(layout.window_tif(w.level, k))
-        with timings.stage("write nested windows"):
-            write_geotiff(folder / window_files[-1], w.size, w.grid, f"size (level {w.level})")
-            for name, crit in w.criteria.items():
-                window_files.append(layout.window_criterion_tif(w.level, k, name))
-                write_geotiff(folder / window_files[-1], crit, w.grid,
-                              f"criterion of {name} (level {w.level})")
-    with timings.stage("write size.pos"):
-        if windows:
-            from rasterfield.io.pos import write_nested_pos
+    with Beside(timings) as beside:
+        def sink(result: FieldResult):
+            # the criterion beside, the size here: the field's grids are not held any longer
+            name = result.config.name
+            beside.submit(f"write criterion {name!r}", write_geotiff,
+                          folder / layout.criterion_tif(name), result.criterion, grid,
+                          f"criterion {result.config.criterion}", land=land)
+            with timings.stage(f"write field {name!r}"):
+                write_geotiff(folder / layout.field_tif(name), result.size, grid, "size",
+                              land=land)
+            beside.wait()
 
-            pos = write_nested_pos(folder / layout.SIZE_POS, _pos_levels(size, grid, windows),
-                                   tolerance=pos_tolerance)
-        else:
-            pos = write_pos(folder / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
-    if plot:
-        from rasterfield.plot import plot_size
-        with timings.stage("write size.png"):
-            plot_size(folder / layout.SIZE_PNG, size, grid, inputs.coastlines,
-                      title=f"size field of {config.path.name}")
+        result, inputs, islands = settled_size_grid(config, inputs, timings, sink)
+        size = result.size
+        if plot:
+            from rasterfield.plot import plot_size
+
+            beside.submit("write size.png", plot_size, folder / layout.SIZE_PNG, size, grid,
+                          inputs.coastlines, title=f"size field of {config.path.name}")
+        with timings.stage("write size.tif"):
+            write_geotiff(folder / layout.SIZE_TIF, size, grid, "size", land=land)
+        with timings.stage("write size.structured"):
+            write_structured(folder / layout.SIZE_STRUCTURED, size, grid)
+        windows = result.windows
+        window_files = []
+        for k, w in enumerate(windows):
+            window_files.append(layout.window_tif(w.level, k))
+            with timings.stage("write nested windows"):
+                write_geotiff(folder / window_files[-1], w.size, w.grid,
+                              f"size (level {w.level})")
+                for name, crit in w.criteria.items():
+                    window_files.append(layout.window_criterion_tif(w.level, k, name))
+                    write_geotiff(folder / window_files[-1], crit, w.grid,
+                                  f"criterion of {name} (level {w.level})")
+        with timings.stage("write size.pos"):
+            if windows:
+                from rasterfield.io.pos import write_nested_pos
+
+                pos = write_nested_pos(folder / layout.SIZE_POS,
+                                       _pos_levels(size, grid, windows), tolerance=pos_tolerance)
+            else:
+                pos = write_pos(folder / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
     report = {
         "config": str(config.path),
         "fingerprint": config.fingerprint(),
@@ -496,6 +501,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         "nesting": nesting.report(windows, result.finest),
         "pos": pos,
         "timings_s": timings.stages,
+        "stages_beside": beside.names,
         "peak_memory_after_stage_bytes": timings.peaks,
         "total_s": time.perf_counter() - t_start,
         "peak_memory_bytes": peak_memory(),
@@ -506,6 +512,55 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     report["manifest"] = manifest(folder, written)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
+
+
+class Beside:
+    """Writers run on one thread beside the main one, each job a stage of ``timings`` (so
+    stage times overlap; ``names`` lists the stages that ran here). GDAL compresses and writes
+    with the GIL released, so on two cores a field's two GeoTIFFs are written at once, and
+    size.png is drawn while the size grid's own files are written. Nothing is held for the
+    writer longer than the main thread holds it: the build waits for a field's criterion
+    before the next field, so peak memory is that of writing one file after the other.
+
+    At most one job waits: :meth:`submit` first waits for the one before, and raises its
+    error. Leaving the block waits for the
+    last job; after an error in the block it waits too, so that nothing writes into a folder
+    the caller is about to discard, and the block's error is the one raised."""
+
+    def __init__(self, timings: Timings):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._timings = timings
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="rasterfield-writer")
+        self._pending = None
+        self.names: list[str] = []
+
+    def submit(self, stage: str, fn, *args, **kwargs) -> None:
+        self.wait()
+        self.names.append(stage)
+        self._pending = self._pool.submit(self._run, stage, fn, args, kwargs)
+
+    def _run(self, stage, fn, args, kwargs):
+        with self._timings.stage(stage):
+            fn(*args, **kwargs)
+
+    def wait(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        try:
+            if kind is None:
+                self.wait()
+            elif self._pending is not None:
+                self._pending.exception()  # wait; the block's own error wins
+        finally:
+            self._pool.shutdown(wait=True)
+        return False
 
 
 def _pos_levels(size: np.ndarray, grid: Grid, windows: list) -> list:

@@ -17,7 +17,6 @@ import os
 from pathlib import Path
 
 import numpy as np
-import pyogrio
 import shapely
 from pyproj import CRS
 from pyproj.aoi import AreaOfInterest
@@ -218,6 +217,8 @@ def unique_string_column(path, layer=None) -> str | None:
     for name, dtype in zip(info["fields"], info["dtypes"]):
         if dtype != "object":
             continue
+        import pyogrio
+
         _, _, _, values = pyogrio.raw.read(path, layer=layer, columns=[name],
                                            read_geometry=False)
         v = values[0]
