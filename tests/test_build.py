@@ -186,3 +186,28 @@ def test_an_islet_too_small_for_the_mesh_leaves_no_refinement_around_it(tmp_path
     mesh = run_mesh(cfg, tmp_path / "out")
     assert mesh["build_reused"] and mesh["islands_dropped_by_build"] == 1
     assert mesh["geometry"]["islands_dropped"] == 0 and mesh["geometry"]["islands_kept"] == 0
+
+
+def test_no_figures_leaves_out_every_png_and_no_stale_one(tmp_path):
+    """``--no-figures``: build and mesh write everything but the PNGs, and a mesh.png of an
+    earlier run in the folder does not survive a mesh without figures (it would show another
+    mesh)."""
+    write_coast(tmp_path / "coast.gpkg", [shapely.Point(0, 0).buffer(800, quad_segs=16)],
+                ["isle"])
+    grid = {"crs": "EPSG:32634", "bounds": [-3000.0, -3000.0, 3000.0, 3000.0],
+            "resolution": 100.0}
+    f = {"name": "coast", "criterion": "proximity", "f_min": 0.0, "f_max": 2000.0,
+         "size_min": 100.0, "size_max": 400.0}
+    cfg = str(write_config(tmp_path / "c.toml", grid, {"path": "coast.gpkg", "id": "name"}, {},
+                           [f]))
+    built = tmp_path / "b"
+    assert main(["-q", "build", cfg, "--out", str(built), "--no-figures"]) == 0
+    assert (built / "size.tif").exists() and not list(built.rglob("*.png"))
+    meshed = tmp_path / "m"
+    assert main(["-q", "mesh", cfg, "--out", str(meshed)]) == 0
+    assert (meshed / "mesh.png").exists() and (meshed / "size.png").exists()
+    assert main(["-q", "mesh", cfg, "--out", str(meshed), "--no-figures"]) == 0
+    report = json.loads((meshed / "mesh.json").read_text())
+    assert report["build_reused"] and report["triangles"] > 100
+    assert not (meshed / "mesh.png").exists()
+    assert (meshed / "size.png").exists()  # the reused build's own figure

@@ -61,6 +61,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--tiles", type=int, metavar="SIZE",
                    help="compute the grid in tiles of SIZE x SIZE cells on a dask.distributed "
                         "cluster (pip install rasterfield[tiles])")
+    p.add_argument("--no-figures", dest="figures", action="store_false",
+                   help="leave out size.png (drawing it takes 0.3-1.5 s)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=2,
                        help="with --tiles: worker processes of a local cluster (default 2)")
@@ -82,6 +84,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--export", default="", metavar="FORMATS",
                    help="also write model formats, comma-separated: ugrid (mesh.nc), fort14 "
                         "(fort.14, ADCIRC/SCHISM), 2dm (mesh.2dm, SMS/TUFLOW)")
+    p.add_argument("--no-figures", dest="figures", action="store_false",
+                   help="leave out mesh.png (and size.png when it builds): drawing them "
+                        "takes about 1-2 s")
 
     p = sub.add_parser("compare", help="raster against exact kd-tree fields, in numbers")
     p.add_argument("config", type=Path, help=CONFIG_HELP)
@@ -117,10 +122,10 @@ def main(argv=None) -> int:
             if args.scheduler and not args.tiles:
                 raise ValueError("--scheduler runs a tiled build: give --tiles SIZE too")
             return _build(args.config, args.out, args.pos_tolerance, args.tiles, args.workers,
-                          args.scheduler)
+                          args.scheduler, args.figures)
         if args.command == "mesh":
             return _mesh(args.config, args.out, args.background, args.algorithm, args.window,
-                         args.export)
+                         args.export, args.figures)
         if args.command == "compare":
             from rasterfield.comparison import format_table, run_compare
 
@@ -137,7 +142,8 @@ def main(argv=None) -> int:
     return 1
 
 
-def _build(config_path, out, pos_tolerance, tiles=None, workers=2, scheduler=None) -> int:
+def _build(config_path, out, pos_tolerance, tiles=None, workers=2, scheduler=None,
+           figures=True) -> int:
     from rasterfield import build
 
     config = load_config(config_path)
@@ -147,9 +153,11 @@ def _build(config_path, out, pos_tolerance, tiles=None, workers=2, scheduler=Non
         from distributed import Client
 
         with Client(scheduler) as client:
-            report = build(config, out, pos_tolerance=pos_tolerance, tiles=tiles, client=client)
+            report = build(config, out, pos_tolerance=pos_tolerance, tiles=tiles, client=client,
+                           plot=figures)
     else:
-        report = build(config, out, pos_tolerance=pos_tolerance, tiles=tiles, workers=workers)
+        report = build(config, out, pos_tolerance=pos_tolerance, tiles=tiles, workers=workers,
+                       plot=figures)
     print(summary(report))
     written = dict.fromkeys(f.split("/")[0] + ("/" if "/" in f else "")
                             for f in [*report["manifest"], layout.BUILD_JSON])
@@ -157,14 +165,15 @@ def _build(config_path, out, pos_tolerance, tiles=None, workers=2, scheduler=Non
     return 0
 
 
-def _mesh(config_path, out, background, algorithm, window, export="") -> int:
+def _mesh(config_path, out, background, algorithm, window, export="", figures=True) -> int:
     from rasterfield.mesh_report import format_report
     from rasterfield.meshing import run_mesh
 
     report = run_mesh(config_path, out, background=background, algorithm=algorithm,
-                      window=window, export=[e for e in export.split(",") if e.strip()])
+                      window=window, export=[e for e in export.split(",") if e.strip()],
+                      figures=figures)
     print(format_report(report))
-    files = [layout.MESH_MSH, layout.MESH_JSON, layout.MESH_PNG] + [
+    files = [layout.MESH_MSH, layout.MESH_JSON] + [layout.MESH_PNG] * figures + [
         layout.EXPORT_FILES[f] for f in report.get("exports", {})]
     print(f"outputs in {out}/: {', '.join(files)}")
     return 0

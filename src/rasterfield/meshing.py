@@ -29,7 +29,7 @@ MESH_BACKGROUNDS = ("pos", "structured", "exact")
 
 
 def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = None,
-             window=None, export=()) -> dict:
+             window=None, export=(), figures: bool = True) -> dict:
     """Mesh the sea of a config: reuse or compute its build, mesh it, report.
 
     Parameters
@@ -50,6 +50,8 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
         Zoom of ``mesh.png`` (grid CRS units); must overlap the mesh domain.
     export : sequence of {"ugrid", "fort14", "2dm"}
         Model formats to write beside ``mesh.msh`` (:mod:`rasterfield.io.exports`).
+    figures : bool
+        Draw ``mesh.png`` (and ``size.png`` when this run builds).
 
     Returns
     -------
@@ -85,9 +87,10 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
                 from rasterfield.pipeline import write_build
 
                 log.info("building first: %s", why)
-                write_build(config, stage)
+                write_build(config, stage, plot=figures)
                 src, owns[0] = stage, layout.is_build_output
-        report = _mesh(config, src, stage, background, algorithm, window, export, timings)
+        report = _mesh(config, src, stage, background, algorithm, window, export, timings,
+                       figures)
         report["build_reused"] = reused
         if not reused:
             report["build_reason"] = why
@@ -97,8 +100,8 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
     return report
 
 
-def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
-          timings) -> dict:
+def _mesh(config, src: Path, stage: Path, background, algorithm, window, export, timings,
+          figures: bool = True) -> dict:
     """Mesh from the build in ``src``, writing the mesh files into ``stage``."""
     size, grid = read_geotiff(src / layout.SIZE_TIF)
     built = json.loads((src / layout.BUILD_JSON).read_text())
@@ -162,12 +165,13 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
             report["exports"] = write_exports(stage, export, mesh.xy, mesh.triangles,
                                               mesh.boundary, grid.crs, depth=depth,
                                               title=f"rasterfield mesh of {config.path.name}")
-    with timings.stage("figure"):
+    if figures:
         from rasterfield.plot import plot_mesh, size_range_km
 
-        plot_mesh(stage / layout.MESH_PNG, mesh.xy, mesh.triangles, grid.crs, geometry, window,
-                  quality=mesh.quality, size_range=size_range_km(size, grid.crs),
-                  title=f"mesh of {config.path.name} ({len(mesh.triangles):,} triangles)")
+        with timings.stage("figure"):
+            plot_mesh(stage / layout.MESH_PNG, mesh.xy, mesh.triangles, grid.crs, geometry,
+                      window, quality=mesh.quality, size_range=size_range_km(size, grid.crs),
+                      title=f"mesh of {config.path.name} ({len(mesh.triangles):,} triangles)")
     report["timings_s"] = timings.stages
     return report
 
