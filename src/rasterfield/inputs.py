@@ -367,6 +367,10 @@ def plan_windows(inputs: Inputs, full_halo: bool = False, only=None) -> tuple[di
     return windows, all_array
 
 
+EDGE_SAMPLES = 256
+"""Samples along each side of a box at most, in :func:`_source_halo`."""
+
+
 def _source_halo(grid: Grid, box: Box, pieces, piece_of, members, most: int) -> int:
     """How far (cells) beyond ``box`` the sources of the coastlines ``members`` can be nearest
     to a cell of the box: at most ``most`` (the field's reach), and no farther than the
@@ -377,15 +381,18 @@ def _source_halo(grid: Grid, box: Box, pieces, piece_of, members, most: int) -> 
     around x through s, which holds no source; so s is d(e) from e. The edge is sampled at
     every cell centre along it (a point between two samples is within half a cell of one, and
     distance is 1-Lipschitz), exact distances to the coastlines are taken, and a raster distance
-    exceeds the exact one by at most half a cell diagonal.
+    exceeds the exact one by at most half a cell diagonal. Long edges are sampled every
+    ``step`` cells (at most :data:`EDGE_SAMPLES` a side, both ends kept): a point between two
+    samples is then within ``step / 2`` cells of one, which the bound adds.
     """
     keep = np.zeros(max(piece_of.max(initial=-1), np.max(members, initial=-1)) + 1, bool)
     keep[members] = True
     mine = pieces[keep[piece_of]]
     if not len(mine):
         return 0
-    rows = np.arange(box.row0, box.row1)
-    cols = np.arange(box.col0, box.col1)
+    step = max(1, math.ceil(max(box.shape) / EDGE_SAMPLES))
+    rows = np.unique(np.r_[np.arange(box.row0, box.row1, step), box.row1 - 1])
+    cols = np.unique(np.r_[np.arange(box.col0, box.col1, step), box.col1 - 1])
     edge_r = np.concatenate([np.full(cols.size, box.row0), np.full(cols.size, box.row1 - 1),
                              rows, rows])
     edge_c = np.concatenate([cols, cols, np.full(rows.size, box.col0),
@@ -393,7 +400,7 @@ def _source_halo(grid: Grid, box: Box, pieces, piece_of, members, most: int) -> 
     r = grid.resolution
     points = shapely.points(grid.xmin + (edge_c + 0.5) * r, grid.ymax - (edge_r + 0.5) * r)
     _, dist = shapely.STRtree(mine).query_nearest(points, return_distance=True)
-    far = float(dist.max()) + (0.5 + math.sqrt(0.5)) * r
+    far = float(dist.max()) + (0.5 * step + math.sqrt(0.5)) * r
     return min(most, math.ceil(far / r) + 1)
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import threading
 import warnings
 from pathlib import Path
 
@@ -145,9 +146,7 @@ def _overview_dirs(tmp, shape, factors) -> tuple[dict, dict]:
     mask, found by their shapes and types."""
     wanted = {(math.ceil(shape[0] / f), math.ceil(shape[1] / f)): f for f in factors}
     data_dirs, mask_dirs = {}, {}
-    with warnings.catch_warnings():
-        # an overview directory carries no georeferencing of its own
-        warnings.simplefilter("ignore", NotGeoreferencedWarning)
+    with _no_georeferencing_warning():
         k = 2
         while True:
             try:
@@ -166,9 +165,7 @@ def _write_min_overviews(tmp, values, land, factors) -> None:
     overviews with "all land"), through GDAL's ``GTIFF_DIR`` access to each image file
     directory of the TIFF, by bands of source rows."""
     data_dirs, mask_dirs = _overview_dirs(tmp, values.shape, factors)
-    with warnings.catch_warnings():
-        # an overview directory carries no georeferencing of its own
-        warnings.simplefilter("ignore", NotGeoreferencedWarning)
+    with _no_georeferencing_warning():
         missing = [f for f in factors if f not in data_dirs or (land is not None
                                                                 and f not in mask_dirs)]
         if missing:
@@ -179,6 +176,20 @@ def _write_min_overviews(tmp, values, land, factors) -> None:
             if land is not None:
                 with _open_dir(mask_dirs[f], tmp) as dst:
                     dst.write((~all_land).view(np.uint8) * np.uint8(255), 1)
+
+
+_WARNINGS = threading.Lock()
+
+
+@contextlib.contextmanager
+def _no_georeferencing_warning():
+    """Without NotGeoreferencedWarning: an overview directory carries no georeferencing of its
+    own. ``warnings.catch_warnings`` swaps the process's filters, so two threads writing
+    GeoTIFFs at once (the build's writer thread) take turns here, or one would restore the
+    filters the other has just changed."""
+    with _WARNINGS, warnings.catch_warnings():
+        warnings.simplefilter("ignore", NotGeoreferencedWarning)
+        yield
 
 
 class _DirWarning(logging.Filter):
@@ -303,9 +314,7 @@ def _stream_min_overviews(tmp, shape, land: bool, factors) -> None:
     so memory stays at a band of the full-resolution grid."""
     data_dirs, mask_dirs = _overview_dirs(tmp, shape, factors)
     data_dirs[1] = mask_dirs[1] = 1
-    with warnings.catch_warnings():
-        # an overview directory carries no georeferencing of its own
-        warnings.simplefilter("ignore", NotGeoreferencedWarning)
+    with _no_georeferencing_warning():
         missing = [f for f in factors if f not in data_dirs or (land and f not in mask_dirs)]
         if missing:
             raise RuntimeError(f"{tmp}: GDAL wrote no overview directory for factors {missing}")
