@@ -7,10 +7,12 @@ land polygons (each line closed 10 km beyond the grid, south of the south coast 
 north coast), since `rasterfield mesh` refuses an open line inside the domain (nothing says which
 side is land). The raster fields are the same either way.
 
-Timed, each as a whole process (wall clock, Python start and imports included), in one run:
+Timed, each as a whole process (wall clock, Python start and imports included; and its CPU
+time, user + system, the steadier reading on a shared machine), in one run:
 
-a. ``python -m rasterfield.cli -q mesh CONFIG --out FRESH_DIR``: all three fields, a cold output
-   folder (so the build runs too), numba's cache warmed by one earlier, untimed run;
+a. ``python -m rasterfield.cli -q mesh CONFIG --out FRESH_DIR`` (as it is, and with
+   ``--no-figures``): all three fields, a cold output folder (so the build runs too), numba's
+   cache warmed by one earlier, untimed run;
 b. ``python peer_gmsh_fields.py CONFIG OUT.msh``: gmsh's Distance + MathEval + Threshold fields
    for the proximity and strait fields, on the same coastline file and domain;
 c. both again with every size_min and size_max halved (same grid, about 4x the triangles).
@@ -33,7 +35,9 @@ Relocate2D optimisation pass; and the build's outputs (size.tif, criteria GeoTIF
 from __future__ import annotations
 
 import json
+import os
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -79,14 +83,22 @@ def land_scene(folder: Path, halve: bool) -> Path:
     return out
 
 
-def run(cmd) -> tuple[float, str]:
-    """Wall time (s) of a whole process and its standard output."""
+def run(cmd) -> tuple[float, float, str]:
+    """Wall time (s), CPU time (user + system, s) of a whole process and its standard
+    output."""
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    stdout, stderr = p.communicate()
     seconds = time.perf_counter() - t0
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = usage.ru_utime + usage.ru_stime - run.children_cpu
+    run.children_cpu += cpu
     if p.returncode:
-        raise RuntimeError(f"{cmd} failed:\n{p.stderr}")
-    return seconds, p.stdout
+        raise RuntimeError(f"{cmd} failed:\n{stderr}")
+    return seconds, cpu, stdout
+
+
+run.children_cpu = 0.0
 
 
 def _stages(timings: dict) -> str:
@@ -106,24 +118,30 @@ def main():
     run([py, "-m", "rasterfield.cli", "-q", "mesh", str(configs["base"]), "--out", str(warm)])
     run([py, peer, str(configs["base"]), str(folder / "warm_peer.msh")])
     print(machine())
+    print("load average before: %.2f %.2f %.2f" % os.getloadavg())
     rows, stages = [], []
     for label, cfg in configs.items():
-        out = folder / f"rf_{label}"
-        shutil.rmtree(out, ignore_errors=True)
-        rf_s, _ = run([py, "-m", "rasterfield.cli", "-q", "mesh", str(cfg), "--out", str(out)])
-        report = json.loads((out / "mesh.json").read_text())
-        peer_s, stdout = run([py, peer, str(cfg), str(folder / f"peer_{label}.msh")])
+        peer_s, peer_cpu, stdout = run([py, peer, str(cfg), str(folder / f"peer_{label}.msh")])
         peer_tri = int(stdout.split()[-1])
-        rows.append([label, "rasterfield mesh (3 fields)", f"{rf_s:.2f}",
-                     f"{report['triangles']:,}", f"{rf_s / peer_s:.2f}x"])
+        for flags in ([], ["--no-figures"]):
+            out = folder / f"rf_{label}{''.join(flags)}"
+            shutil.rmtree(out, ignore_errors=True)
+            rf_s, rf_cpu, _ = run([py, "-m", "rasterfield.cli", "-q", "mesh", str(cfg),
+                                   "--out", str(out), *flags])
+            report = json.loads((out / "mesh.json").read_text())
+            rows.append([label, f"rasterfield mesh {' '.join(flags)}(3 fields)", f"{rf_s:.2f}",
+                         f"{rf_cpu:.2f}", f"{report['triangles']:,}",
+                         f"{rf_s / peer_s:.2f}x / {rf_cpu / peer_cpu:.2f}x"])
+            stages.append([label, f"mesh.json {' '.join(flags)}", _stages(report["timings_s"]),
+                           f"{report['total_s']:.2f}"])
         rows.append([label, "gmsh Distance + MathEval + Threshold (2 fields)", f"{peer_s:.2f}",
-                     f"{peer_tri:,}", "1.00x"])
-        stages.append([label, "mesh.json", _stages(report["timings_s"]),
-                       f"{report['total_s']:.2f}"])
+                     f"{peer_cpu:.2f}", f"{peer_tri:,}", "1.00x"])
         build = json.loads((out / "build.json").read_text())
         stages.append([label, "build.json (its 'size grid' stage)", _stages(build["timings_s"]),
                        f"{build['total_s']:.2f}"])
-    print(table(["sizes", "process", "wall s", "triangles", "rasterfield / peer"], rows))
+    print("load average after: %.2f %.2f %.2f" % os.getloadavg())
+    print(table(["sizes", "process", "wall s", "cpu s", "triangles",
+                 "rasterfield / peer (wall / cpu)"], rows))
     print(table(["sizes", "rasterfield report", "timings_s", "total_s"], stages))
 
 

@@ -100,8 +100,9 @@ size_max = 2000.0
     return cfg
 
 
-def run(cmd, env=None) -> tuple[float, int]:
-    """Wall time (s) and peak resident memory (bytes) of a whole process."""
+def run(cmd, env=None) -> tuple[float, int, float]:
+    """Wall time (s), peak resident memory (bytes) and CPU time (user + system, s) of a whole
+    process."""
     t0 = time.perf_counter()
     p = subprocess.Popen(cmd, env={**os.environ, **(env or {})}, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE)
@@ -111,7 +112,7 @@ def run(cmd, env=None) -> tuple[float, int]:
     err = p.stderr.read().decode()
     if p.returncode:
         raise RuntimeError(f"{cmd} failed:\n{err}")
-    return seconds, usage.ru_maxrss * 1024
+    return seconds, usage.ru_maxrss * 1024, usage.ru_utime + usage.ru_stime
 
 
 def _same_tif(a: Path, b: Path) -> bool:
@@ -124,39 +125,50 @@ def _same_tif(a: Path, b: Path) -> bool:
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--res", type=float, nargs="+", default=[20.0])
+    ap.add_argument("--no-full-halo", action="store_true",
+                    help="leave out the 'before' build (the full halo: 2-4x the others' time)")
     args = ap.parse_args()
     folder = Path(__file__).parent / "out" / "windows"
     folder.mkdir(parents=True, exist_ok=True)
     py = sys.executable
     # the interpreter with what a build imports, before any grid exists
-    _, base = run([py, "-c", "import rasterfield.pipeline, rasterfield.inputs, rasterfield._fh, "
+    _, base, _ = run([py, "-c", "import rasterfield.pipeline, rasterfield.inputs, rasterfield._fh, "
                    "rasterfield.io.geotiff, rasterfield.io.pos, rasterfield.plot, scipy.ndimage"])
     print(machine())
+    print("load average before: %.2f %.2f %.2f" % os.getloadavg())
     print(f"interpreter after imports: {base / 2**20:.0f} MiB resident")
     rows, fields_rows = [], []
     for res in args.res:
         cfg = write_scene(folder, res)
         results = {}
-        for label, env in (("before (full halo)", {"RASTERFIELD_FULL_HALO": "1"}),
-                           ("after (windows)", {})):
+        builds = (("after (windows)", {}),) if args.no_full_halo else (
+            ("before (full halo)", {"RASTERFIELD_FULL_HALO": "1"}), ("after (windows)", {}))
+        for label, env in builds:
             out = folder / f"build_{res:g}_{'full' if env else 'win'}"
             shutil.rmtree(out, ignore_errors=True)
-            seconds, peak = run([py, "-m", "rasterfield.cli", "-q", "build", str(cfg), "--out",
-                                 str(out)], env)
+            seconds, peak, cpu = run([py, "-m", "rasterfield.cli", "-q", "build", str(cfg),
+                                      "--out", str(out)], env)
             r = json.loads((out / "build.json").read_text())
-            results[label] = (seconds, peak, r)
-        out = folder / f"scipy_{res:g}"
-        shutil.rmtree(out, ignore_errors=True)
-        scipy_s, scipy_peak = run([py, str(Path(__file__).parent / "baseline_scipy.py"),
-                                   str(cfg), str(out)])
-        cells = results["after (windows)"][2]["cells"]
-        for label, (seconds, peak, r) in results.items():
+            results[label] = (seconds, peak, cpu, r)
+        # the baseline as a user runs it, and with numpy's hugepage advice off as the CLI
+        # turns it off for itself (rasterfield._process): both are fair readings
+        scipy = {}
+        for label, env in (("plain scipy (no halo)", {}),
+                           ("plain scipy, NUMPY_MADVISE_HUGEPAGE=0",
+                            {"NUMPY_MADVISE_HUGEPAGE": "0"})):
+            out = folder / f"scipy_{res:g}"
+            shutil.rmtree(out, ignore_errors=True)
+            scipy[label] = run([py, str(Path(__file__).parent / "baseline_scipy.py"), str(cfg),
+                                str(out)], env)
+        scipy_s = [v[0] for v in scipy.values()]
+        cells = results["after (windows)"][3]["cells"]
+        for label, (seconds, peak, cpu, r) in results.items():
             d = r["work_cells_detail"]
             rows.append([f"{res:g} m", f"{cells / 1e6:.1f} M", label,
                          f"{r['work_cells'] / 1e6:.1f} M ({r['work_cells'] / cells:.2f}x)",
-                         f"{d['largest'] / cells:.2f}x", f"{seconds:.1f}",
+                         f"{d['largest'] / cells:.2f}x", f"{seconds:.1f}", f"{cpu:.1f}",
                          f"{peak / 2**30:.2f}", f"{(peak - base) / cells:.0f}",
-                         f"{scipy_s / seconds:.2f}x"])
+                         " / ".join(f"{s / seconds:.2f}x" for s in scipy_s)])
             for f in r["fields"]:
                 stage = f"field {f['name']!r} ({f['criterion']})"
                 fields_rows.append([f"{res:g} m", label, f["name"],
@@ -165,17 +177,19 @@ def main():
             fields_rows.append([f"{res:g} m", label, "distance to all",
                                 f"{d['distance_to_all']['cells'] / 1e6:.2f} M",
                                 f"{sum(v for k, v in r['timings_s'].items() if 'all coast' in k):.2f}"])
-        rows.append([f"{res:g} m", f"{cells / 1e6:.1f} M", "plain scipy (no halo)", "-", "-",
-                     f"{scipy_s:.1f}", f"{scipy_peak / 2**30:.2f}",
-                     f"{(scipy_peak - base) / cells:.0f}", "1.00x"])
-        same = _same_tif(folder / f"build_{res:g}_win" / "size.tif",
-                         folder / f"build_{res:g}_full" / "size.tif")
-        speedup = results["before (full halo)"][0] / results["after (windows)"][0]
-        print(f"{res:g} m: windows {speedup:.2f}x faster than the full halo; size.tif "
-              f"{'identical' if same else 'DIFFERENT'}")
+        for label, (seconds, peak, cpu) in scipy.items():
+            rows.append([f"{res:g} m", f"{cells / 1e6:.1f} M", label, "-", "-", f"{seconds:.1f}",
+                         f"{cpu:.1f}", f"{peak / 2**30:.2f}", f"{(peak - base) / cells:.0f}", "-"])
+        if not args.no_full_halo:
+            same = _same_tif(folder / f"build_{res:g}_win" / "size.tif",
+                             folder / f"build_{res:g}_full" / "size.tif")
+            speedup = results["before (full halo)"][0] / results["after (windows)"][0]
+            print(f"{res:g} m: windows {speedup:.2f}x faster than the full halo; size.tif "
+                  f"{'identical' if same else 'DIFFERENT'}")
+    print("load average after: %.2f %.2f %.2f" % os.getloadavg())
     print(table(["res", "grid", "build", "work cells (x grid)", "largest array (x grid)",
-                 "wall s (process)", "peak GiB", "B/cell above imports", "scipy s / this s"],
-                rows))
+                 "wall s (process)", "cpu s", "peak GiB", "B/cell above imports",
+                 "scipy s / this s (as run / advice off)"], rows))
     print(table(["res", "build", "field", "work cells", "field s"], fields_rows))
 
 
