@@ -44,6 +44,11 @@ import numpy as np
 from rasterfield import geometry
 xy = np.random.default_rng(0).random((100, 2))
 t = time.perf_counter(); geometry.coarsen_line(xy, np.full(100, 0.1))""",
+    "writers: .pos quadtree and GeoTIFF overviews (io._kernels)": """
+import numpy as np
+from rasterfield.io import geotiff, pos
+v = np.ones((64, 64)); x = np.arange(64.0)
+t = time.perf_counter(); pos._quadtree(v, x, x, 0.01); geotiff._halve(v, v > 1)""",
 }
 
 
