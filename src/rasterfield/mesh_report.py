@@ -82,9 +82,15 @@ class Mesh:
 
     def edges(self) -> np.ndarray:
         """Unique edges (e, 2) of the triangles, as node index pairs (smaller first)."""
-        t = self.triangles
-        e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
-        return np.unique(e, axis=0)
+        t = self.triangles.astype(np.int64, copy=False)
+        a = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
+        b = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
+        n = max(int(t.max(initial=0)) + 1, 1)
+        # one integer per edge, smaller node first, sorted (as rows would be) and deduplicated
+        # by hand: np.unique on 10^5-10^6 integers took 70x a sort (numpy 2.4)
+        key = np.sort(np.minimum(a, b) * n + np.maximum(a, b))
+        key = key[np.r_[True, key[1:] != key[:-1]]] if key.size else key
+        return np.column_stack([key // n, key % n])
 
 def boundary_crossings(xy: np.ndarray, edges: np.ndarray):
     """Pairs of boundary edges that cross or overlap: ``(lines, a, b)``, the edges as shapely
