@@ -41,8 +41,9 @@ def main():
     args = ap.parse_args()
     folder = Path(__file__).parent / "out" / f"compare{args.n}"
     folder.mkdir(parents=True, exist_ok=True)
+    # one level: the raster side is the base grid (size_min 0 would nest everywhere)
     cfg = write_scene(folder, args.n, args.islands, res=RES, gap=0.06, wave=0.01,
-                      islands_from=0.40, group_from=0.42, coast_size_min=0.0)
+                      islands_from=0.40, group_from=0.42, coast_size_min=0.0, finest=RES)
     size_grid(load_config(cfg))  # warm-up
 
     print(machine())

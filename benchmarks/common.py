@@ -55,12 +55,14 @@ def table(headers, rows) -> str:
 
 
 def write_scene(folder: Path, n: int, k: int, seed=0, res=10.0, gap=0.15, wave=0.03,
-                islands_from=0.55, group_from=0.5, coast_size_min=20.0) -> Path:
+                islands_from=0.55, group_from=0.5, coast_size_min=20.0,
+                finest: float | None = None) -> Path:
     """A synthetic archipelago on an n x n grid of ``res`` cells: two wavy coasts (at 0.30 and
     0.30 + ``gap`` of the side, amplitude ``wave``) facing each other across a strait, and ``k``
     random islands north of ``islands_from``; those north of ``group_from`` form the group set
     (the others are rocks in no set). Writes scene.gpkg and scene.toml (proximity + strait +
-    group) into ``folder`` and returns the config path."""
+    group) into ``folder`` and returns the config path. ``finest``: ``[grid] finest`` (default:
+    the project's, nesting on)."""
     rng = np.random.default_rng(seed)
     size = n * res
     x = np.linspace(-0.1 * size, 1.1 * size, 2000)
@@ -84,6 +86,7 @@ def write_scene(folder: Path, n: int, k: int, seed=0, res=10.0, gap=0.15, wave=0
 crs = "EPSG:32634"
 bounds = [0.0, 0.0, {size}, {size}]
 resolution = {res}
+{f"finest = {finest}" if finest else ""}
 
 [coastlines]
 path = "scene.gpkg"

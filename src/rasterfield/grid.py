@@ -255,8 +255,10 @@ def projected_crs(crs) -> CRS:
     return parsed
 
 
-def check_memory(n_cells: int, bytes_per_cell: float, what: str, available: int | None = None):
-    """Refuse, before allocating, work whose estimated peak memory exceeds what is available.
+def check_memory(n_cells: int, bytes_per_cell: float, what: str, available: int | None = None,
+                 remedy: str = "use a coarser resolution or smaller bounds"):
+    """Refuse, before allocating, work whose estimated peak memory exceeds what is available
+    (the message ends with ``remedy``).
 
     ``available`` defaults to :func:`available_memory`: the machine's available memory or, when
     smaller, what the process's address-space limit (``ulimit -v``) still allows.
@@ -269,7 +271,7 @@ def check_memory(n_cells: int, bytes_per_cell: float, what: str, available: int 
         raise GridError(
             f"{what}: {n_cells:,} cells need about {need / 2**30:.1f} GiB "
             f"({bytes_per_cell:.0f} B/cell) but only {available / 2**30:.1f} GiB {source}; "
-            "use a coarser resolution or smaller bounds")
+            f"{remedy}")
     return need
 
 

@@ -288,7 +288,10 @@ def nested_inputs(inputs: Inputs, parent: Grid, box: Box, only=None) -> Inputs:
     largest = max([w.array.size for w in nested.windows.values()] + [nested.all_array.size])
     check_memory(largest, BYTES_PER_CELL,
                  f"nested window {grid.ny} x {grid.nx} at {grid.resolution:g}: the largest "
-                 "array a field is computed on")
+                 "array a field is computed on",
+                 remedy=f"set [grid] finest to {2 * grid.resolution:g} or more to stop the "
+                        "nesting above this level (it refines where a width field's w < 14 "
+                        "cells or a size is below 2 cells)")
     return nested
 
 
