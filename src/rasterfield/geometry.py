@@ -305,14 +305,33 @@ def too_small_islands(coastlines, size: np.ndarray, grid: Grid, bounds,
                       min_island_area=None) -> np.ndarray:
     """Positions of the coastlines that the mesher would drop as islands too small for the size
     field (see :func:`drop_small`): land (a polygon or a closed line) inside the mesh domain,
-    touching no other coastline's land, smaller than ``min_island_area`` or, by default,
-    :data:`ISLAND_FACTOR` times the square of the smallest size along its coast.
+    touching no other coastline's land (:func:`island_candidates`), smaller than
+    ``min_island_area`` or, by default, :data:`ISLAND_FACTOR` times the square of the smallest
+    size along its coast.
 
     The build drops them before its fields are final (:func:`rasterfield.pipeline.write_build`),
     so the size field is not refined around islands the mesh does not have.
     """
+    candidates, area = island_candidates(coastlines, bounds)
+    if not candidates.size:
+        return candidates
+    if min_island_area is None:
+        xy, where = shapely.get_coordinates(coastlines.lines[candidates], return_index=True)
+        smallest = np.full(len(candidates), np.inf)
+        np.minimum.at(smallest, where, bilinear(size, grid, xy[:, 0], xy[:, 1]))
+        threshold = ISLAND_FACTOR * smallest ** 2
+    else:
+        threshold = float(min_island_area)
+    return candidates[area < threshold]
+
+
+def island_candidates(coastlines, bounds) -> tuple[np.ndarray, np.ndarray]:
+    """The coastlines :func:`too_small_islands` judges by their size, and their areas: land (a
+    polygon or a closed line) inside the mesh domain ``bounds`` touching no other coastline's
+    land. Returns ``(positions, areas)`` (int64, float64)."""
+    none = np.empty(0, np.int64), np.empty(0)
     if coastlines is None or not len(coastlines):
-        return np.empty(0, np.int64)
+        return none
     shapes = np.array([land if land is not None else
                        shapely.union_all([shapely.Polygon(p) for p in shapely.get_parts(line)
                                           if p.is_closed and len(p.coords) >= 4])
@@ -323,18 +342,11 @@ def too_small_islands(coastlines, size: np.ndarray, grid: Grid, bounds,
               & shapely.within(shapes, domain) & ~shapely.intersects(shapes, domain.exterior))
     candidates = np.flatnonzero(inside)
     if not candidates.size:
-        return candidates
+        return none
     i, j = shapely.STRtree(shapes).query(shapes[candidates], predicate="intersects")
     touching = np.unique(candidates[i[candidates[i] != j]])
     candidates = np.setdiff1d(candidates, touching)
-    if min_island_area is None:
-        xy, where = shapely.get_coordinates(coastlines.lines[candidates], return_index=True)
-        smallest = np.full(len(candidates), np.inf)
-        np.minimum.at(smallest, where, bilinear(size, grid, xy[:, 0], xy[:, 1]))
-        threshold = ISLAND_FACTOR * smallest ** 2
-    else:
-        threshold = float(min_island_area)
-    return candidates[shapely.area(shapes[candidates]) < threshold]
+    return candidates, shapely.area(shapes[candidates])
 
 
 def drop_small(sea, size: np.ndarray, grid: Grid, bounds, min_island_area=None):

@@ -124,13 +124,8 @@ def prepare(config: Config, timings: Timings | None = None,
     timings = timings or Timings()
     if windows is None:
         windows = os.environ.get("RASTERFIELD_FULL_HALO", "") != "1"
-    g = config.grid
-    grid = grid_of(g)
-    reach = max(f.cutoff for f in config.fields) if g.halo is None else g.halo
-    if config.coastlines is None:
-        reach = 0.0
-    k_max = _scale_max(grid)
-    halo = math.ceil(reach * k_max / grid.resolution) + 1 if reach > 0 else 0
+    grid = grid_of(config.grid)
+    halo = halo_cells(config, grid)
     work = grid.padded(halo)
     # windows never exceed the padded grid, but are known only once the coastlines are read
     check_memory(work.size if not windows else grid.size, BYTES_PER_CELL,
@@ -138,18 +133,10 @@ def prepare(config: Config, timings: Timings | None = None,
                  f"({halo * grid.resolution:g} CRS units; set [grid] halo to limit it)")
     coast, sets, skipped = None, {}, {}
     if config.coastlines is not None:
-        c = config.coastlines
         with timings.stage("read coastlines"):
-            if c.data is not None:
-                coast = coastlines_from(*c.data, c.crs, grid.crs)
-            elif c.gshhs:
-                box = c.box or lonlat_envelope(work)
-                coast = read_gshhs_coastlines(c.gshhs, box, grid.crs, c.levels)
-            else:
-                coast = read_coastlines(c.path, grid.crs, id_field=c.id, crs=c.crs,
-                                        layer=c.layer)
-        sets = {name: _resolve_set(config, coast, s) for name, s in config.sets.items()}
-        coast, sets, skipped = _drop_outside(coast, sets, work, config)
+            coast = read_config_coastlines(config, grid, work)
+        sets = {name: resolve_set(config, coast, s) for name, s in config.sets.items()}
+        coast, sets, skipped = drop_outside(coast, sets, work, config)
         log.info("%d coastlines in reach of the grid; skipped: %s", len(coast),
                  skipped or "none")
     inputs = Inputs(config, grid, work, halo, coast, sets, skipped, full_halo=not windows)
@@ -161,6 +148,29 @@ def prepare(config: Config, timings: Timings | None = None,
         check_memory(largest, BYTES_PER_CELL,
                      f"grid {grid.ny} x {grid.nx}: the largest array a field is computed on")
     return inputs
+
+
+def halo_cells(config: Config, grid: Grid) -> int:
+    """The halo of ``grid`` (cells): the largest reach of any field (or ``[grid] halo``) at the
+    largest scale factor over the grid, one cell more; 0 without ``[coastlines]``."""
+    if config.coastlines is None:
+        return 0
+    reach = max(f.cutoff for f in config.fields) if config.grid.halo is None \
+        else config.grid.halo
+    return math.ceil(reach * scale_max(grid) / grid.resolution) + 1 if reach > 0 else 0
+
+
+def read_config_coastlines(config: Config, grid: Grid, work: Grid) -> Coastlines:
+    """The coastlines of ``[coastlines]`` in the grid CRS: given as data, read from GSHHS (the
+    lon/lat box ``box``, else the envelope of ``work``, the grid and its halo) or from a vector
+    file. Not yet kept in reach (:func:`drop_outside`). Raises CoastlineError for a bad file."""
+    c = config.coastlines
+    if c.data is not None:
+        return coastlines_from(*c.data, c.crs, grid.crs)
+    if c.gshhs:
+        return read_gshhs_coastlines(c.gshhs, c.box or lonlat_envelope(work), grid.crs,
+                                     c.levels)
+    return read_coastlines(c.path, grid.crs, id_field=c.id, crs=c.crs, layer=c.layer)
 
 
 def clip_sets(config: Config, coast: Coastlines, sets: dict, crs) -> Pieces | None:
@@ -332,7 +342,7 @@ def plan_windows(inputs: Inputs, full_halo: bool = False, only=None) -> tuple[di
         everything = np.arange(len(coast))
         if not full_halo:
             pieces, piece_of = _pieces(inputs.source_lines)
-    k_max = _scale_max(grid)
+    k_max = scale_max(grid)
     for fc in config.fields:
         c = criteria.of(fc)
         if only is not None and fc.name not in only:
@@ -351,7 +361,9 @@ def plan_windows(inputs: Inputs, full_halo: bool = False, only=None) -> tuple[di
             continue
         cells = math.ceil(c.reach(fc) * k_max / grid.resolution) + 1
         members = [inputs.members[s] for s in c.sets(fc).values()] or [everything]
-        near = [Box.bounding(boxes[m]).grown(cells) for m in members]
+        # a set with no source in the padded grid (none in reach: a tile's, a window's) is
+        # near no cell
+        near = [_grown(Box.bounding(boxes[m]), cells) for m in members]
         box = c.box(fc, near) & grid.box
         if box.empty:
             windows[fc.name] = FieldWindow(EMPTY, EMPTY)
@@ -365,6 +377,11 @@ def plan_windows(inputs: Inputs, full_halo: bool = False, only=None) -> tuple[di
             halo = _source_halo(grid, box, pieces, piece_of, everything, cells)
             all_array = all_array | array | Box.bounding(box.grown(halo).clip(boxes))
     return windows, all_array
+
+
+def _grown(box: Box, cells: int) -> Box:
+    """``box`` grown by ``cells``; an empty box stays empty."""
+    return EMPTY if box.empty else box.grown(cells)
 
 
 def _source_halo(grid: Grid, box: Box, pieces, piece_of, members, most: int) -> int:
@@ -421,7 +438,7 @@ def _pieces(lines, vertices: int = 32) -> tuple[np.ndarray, np.ndarray]:
     return pieces, owner[np.repeat(part_of, n_pieces)]
 
 
-def _scale_max(grid: Grid) -> float:
+def scale_max(grid: Grid) -> float:
     """The largest scale factor (projected per true length) over the grid: at a corner, as it
     grows away from the centre of a stereographic grid; 1 on other grids."""
     k = scale_factor(grid)
@@ -459,7 +476,10 @@ def lonlat_envelope(grid: Grid) -> tuple[float, float, float, float]:
     return (lon_min, lat_min, lon_max, lat_max)
 
 
-def _resolve_set(config, coast, s) -> np.ndarray:
+def resolve_set(config: Config, coast: Coastlines, s) -> np.ndarray:
+    """The positions of the coastlines of set ``s`` (a ``[sets.NAME]`` table): its ``ids``, or
+    those intersecting its ``within`` (or rectangular ``clip``) box, or all of them. Raises
+    ConfigError naming the set for ids not in the file or a box that holds none."""
     where = f"{config.path}: [sets.{s.name}]"
     if s.ids is not None:
         try:
@@ -477,13 +497,27 @@ def _resolve_set(config, coast, s) -> np.ndarray:
     return found
 
 
-def _drop_outside(coast, sets, work, config):
-    """Keep the coastlines that reach the padded grid (or whose land does: a polygon holding the
-    whole grid has no coastline in reach but is still land to mesh around); renumber the sets;
-    count the rest."""
+def in_reach(coast: Coastlines, sets: dict, work: Grid):
+    """The coastlines that reach ``work`` (or whose land does: a polygon holding the whole grid
+    has no coastline in reach but is still land), the sets renumbered to them (positions of
+    coastlines out of reach left out), and the positions kept."""
     box = shapely.box(*work.bounds)
-    reach = np.flatnonzero(shapely.intersects(coast.lines, box)
-                           | shapely.intersects(coast.land, box))
+    keep = np.flatnonzero(shapely.intersects(coast.lines, box)
+                          | shapely.intersects(coast.land, box))
+    new_pos = np.full(len(coast), -1, np.int64)
+    new_pos[keep] = np.arange(keep.size)
+    kept = {name: new_pos[pos][new_pos[pos] >= 0] for name, pos in sets.items()}
+    return coast.subset(keep), kept, keep
+
+
+def drop_outside(coast: Coastlines, sets: dict, work: Grid, config: Config):
+    """The coastlines in reach of the padded grid ``work`` (:func:`in_reach`) and the sets
+    renumbered, with the rest counted and logged: ``(coastlines, sets, skipped)``.
+
+    Raises ConfigError when no coastline, or none of a set, reaches ``work``: every coastline
+    field would be a constant.
+    """
+    kept_coast, kept, reach = in_reach(coast, sets, work)
     if not reach.size:
         # every coastline field would be a constant: refuse rather than build it
         raise ConfigError(f"{config.path}: " + outside_message(coast, work.bounds, work.crs))
@@ -493,16 +527,12 @@ def _drop_outside(coast, sets, work, config):
         skipped["outside the grid and its halo"] = n_out
         log.warning("%s: %d coastline(s) lie outside the grid and its halo and are skipped",
                     coast.source, n_out)
-    new_pos = np.full(len(coast), -1, np.int64)
-    new_pos[reach] = np.arange(reach.size)
-    kept = {}
     for name, pos in sets.items():
-        kept[name] = new_pos[pos][new_pos[pos] >= 0]
         if not kept[name].size:
             raise ConfigError(f"{config.path}: " + outside_message(
                 coast.subset(pos), work.bounds, work.crs,
                 f"[sets.{name}]: all of its {pos.size} coastline(s)"))
-    return coast.subset(reach), kept, skipped
+    return kept_coast, kept, skipped
 
 
 def without(inputs: Inputs, drop: np.ndarray, reason: str) -> Inputs:

@@ -149,16 +149,20 @@ def refine_boxes(flag: np.ndarray, margin: int = MARGIN) -> list[Box]:
 
 
 def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float,
-           level_size) -> list[Window]:
+           level_size, first=None) -> list[Window]:
     """Nested refinement windows below the base grid of ``inputs`` whose cells ``flag`` (bool,
     the grid's shape) are under-resolved, recursively, none finer than ``finest`` (CRS units).
     ``active``: per field, where it is not saturated on the base grid (:func:`active_blocks`);
     a window computes only the fields active in it, the others saturate (size_max) there.
     ``level_size``: how a level's size grid is computed (the pipeline's
     :func:`rasterfield.pipeline.level_size`, handed in so that this module does not import the
-    pipeline that calls it).
+    pipeline that calls it). ``first``: the first level's windows as ``(box, only)`` pairs
+    (cells of ``inputs.grid``; the fields to compute there), when they were planned elsewhere:
+    a tiled build plans them on the whole grid (:mod:`rasterfield.tiles`); ``flag`` and
+    ``active`` are then not read.
 
-    Returns the windows, every parent before its children.
+    Returns the windows, every parent before its children (the first level's in the order of
+    ``first``).
     """
     from rasterfield import criteria
     from rasterfield.inputs import nested_inputs
@@ -173,10 +177,14 @@ def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float,
                 log.info("level %d (cell %g): %d cells still under-resolved; [grid] finest = %g "
                          "stops the nesting", level, grid.resolution, int(flag.sum()), finest)
             continue
-        for box in refine_boxes(flag):
+        if level == 0 and first is not None:
+            planned = first
+        else:
             # a field saturated all over the window at this level is left out of it (the
             # window's arrays would otherwise reach as far as its reach, for nothing)
-            only = [name for name, a in active.items() if _active_in(a, box)]
+            planned = [(box, [name for name, a in active.items() if _active_in(a, box)])
+                       for box in refine_boxes(flag)]
+        for box, only in planned:
             with timings.stage(f"nested level {level + 1}"):
                 sub = nested_inputs(inputs, grid, box, only)
                 floor = inputs.config.size.floor or sub.grid.resolution / 10

@@ -3,28 +3,65 @@
 Every coastline criterion saturates at f_max and only the sources within its reach can change it
 (:func:`rasterfield.inputs.plan_windows`), so a tile computed on its own, as a grid of its own
 with its own source-bounded windows and halo, gives the numbers of the one-process build there.
-A task is a pure function of the config and the tile's box (:func:`compute_tile`): the worker
-reads the coastlines (and the DEM) itself, by the paths in the config, so **every worker must
-see the input files at those paths** (a shared or copied input folder); outputs need no shared
-filesystem: the worker returns its tile's arrays to the client, which writes them window by
-window into the staging folder (:func:`write_tiled_build`). On a cluster that does share a
-filesystem, the client still writes every output; the workers only read.
+The client reads the coastlines once (:func:`read_inputs`) and sends each task only those in
+reach of the cells it computes, so the coastline files need not be seen by the workers (the DEM
+of bathymetry fields still is: **every worker must read it at the path in the config**).
+Outputs need no shared filesystem: a worker returns its tile's arrays to the client, which
+writes them window by window into the staging folder (:func:`write_tiled_build`). On a cluster
+that does share a filesystem, the client still writes every output; the workers only read.
 
 Bathymetry fields are computed from the DEM read onto each tile, grown by the Hessian's stencil
-and smoothing radius (:func:`stencil_halo`). Gradation (``[size] gradation``, rate r) is exact across tiles by a halo: a task computes the
-sizes on its tile grown by ``G = (s_max - s_floor) / (r h)`` cells (and 2 more, for rounding)
-and runs the chamfer scan there. Why it suffices: the limited size is ``min_y s(y) + r |x -
-y|_chamfer``; a y farther than G cells gives at least ``s_floor + r G h = s_max >= s(x)``, so it
-never wins, and for every y within G cells the scan's paths from y to x stay inside the bounding
-box of x and y (two passes suffice on a rectangle, see :mod:`rasterfield._gradation`), inside
-the grown tile. Float addition is monotone, so the scan's minimum over the same paths is the
-same float. ``s_max`` is the smallest ``size_max`` of all fields (the final size is the minimum
-of the fields, each at most its ``size_max``), times the largest scale factor on a stereographic
-grid.
+and smoothing radius (:func:`stencil_halo`). Gradation (``[size] gradation``, rate r) is exact
+across tiles by a halo: a task computes the sizes on its tile grown by ``G = (s_max - s_floor) /
+(r h)`` cells (and 2 more, for rounding) and runs the chamfer scan there. Why it suffices: the
+limited size is ``min_y s(y) + r |x - y|_chamfer``; a y farther than G cells gives at least
+``s_floor + r G h = s_max >= s(x)``, so it never wins, and for every y within G cells the scan's
+paths from y to x stay inside the bounding box of x and y (two passes suffice on a rectangle,
+see :mod:`rasterfield._gradation`), inside the grown tile. Float addition is monotone, so the
+scan's minimum over the same paths is the same float. ``s_max`` is the smallest ``size_max`` of
+all fields (the final size is the minimum of the fields, each at most its ``size_max``), times
+the largest scale factor on a stereographic grid; ``s_floor`` the floor of the finest level
+when the build nests (a window's minima are pushed into the base level before it is graded).
 
-size.pos is built from one quadtree per tile (:func:`rasterfield.io.pos.tile_quads`): its
-quadrangles never cross a seam, which costs some quadrangles along the seams (measured by
-``benchmarks/bench_tiles.py``), not accuracy: every quadrangle still meets the tolerance.
+**Rounds.** A build is one round of tile tasks (:func:`compute_tile`) when it neither nests nor
+settles islands by their sizes. Otherwise *plan* rounds come first (:func:`plan_tile`, the base
+level of each tile only, returning a few numbers per tile, not its arrays):
+
+- **Small islands** are settled as the one-process build settles them
+  (:func:`rasterfield.pipeline.settled_size_grid`): which coastlines are candidates (land
+  inside the mesh domain touching no other land, in no set) is geometry, decided by the client
+  on all the coastlines (:func:`rasterfield.geometry.island_candidates`); the size an island is
+  judged by is the smallest bilinear value of the base level (graded on its own) at the
+  vertices of its coastline, and each vertex is read by the one tile holding the north-west
+  cell of its bilinear stencil, with the whole grid's arithmetic, so the client's minimum over
+  the tiles is the one-process value, bit for bit. The client drops the islands too small and
+  runs another round, until none is dropped or after :data:`rasterfield.pipeline.ISLAND_PASSES`
+  rounds, as the one-process build does; with ``[mesh] min_island_area`` the threshold is no
+  size and the client drops them without a round. The dropped count is in build.json
+  (``islands``), and the coastlines' ``skipped``.
+- **Nesting** (:mod:`rasterfield.nesting`) is planned on the whole grid, not per tile: the
+  last plan round returns each tile's clusters of under-resolved cells (as boxes) and where
+  each field is active (the 8 x 8 blocks of the whole grid), the client merges the clusters
+  across seams into the first level's windows exactly as :func:`rasterfield.nesting.refine_boxes`
+  does on the whole grid (:func:`merge_boxes`), and each window is computed, with all its finer
+  levels, by the one tile holding its north-west cell. Why not clip windows to the tiles: a
+  cluster cut at a seam gives two smaller boxes, which cover less than the one-process window
+  and leave other fields out of it, so the fine sizes would differ; a window planned on the
+  whole grid is the one-process window, so its sizes (computed with its own exact,
+  source-bounded halo, :func:`rasterfield.inputs.nested_inputs`) are the same. With gradation,
+  every tile also computes the windows within its gradation halo (their 2 x 2 minima go into
+  its base level before it is graded, :func:`rasterfield.nesting.grade`), and a tile that owns
+  a window computes its base level over the window too (the window is capped by its graded
+  parent): a window as long as the grid makes its tile's base level as long as the grid.
+
+A plan round costs about one base level per round: a build that nests or settles islands
+computes its base level once more than the one-process build does.
+
+size.pos is built from one quadtree per tile (:func:`rasterfield.io.pos.tile_quads`), with the
+first level's windows cut out of it, and one quadtree per window, with its children cut out,
+as :func:`rasterfield.io.pos.write_nested_pos` does: its quadrangles never cross a seam, which
+costs some quadrangles along the seams (measured by ``benchmarks/bench_tiles.py``), not
+accuracy: every quadrangle still meets the tolerance.
 """
 
 from __future__ import annotations
@@ -32,6 +69,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import time
 import uuid
 from contextlib import ExitStack
@@ -39,29 +77,25 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
-import shapely
 
 from rasterfield import criteria, layout
 from rasterfield.config import Config, ConfigError
-from rasterfield.grid import EMPTY, Box, Grid, GridError, check_memory
+from rasterfield.grid import Box, Grid, GridError, check_memory
 from rasterfield.inputs import (
     BYTES_PER_CELL,
-    FieldWindow,
     Inputs,
-    _drop_outside,
-    _resolve_set,
-    _scale_max,
+    drop_outside,
     grid_of,
-    lonlat_envelope,
+    halo_cells,
+    in_reach,
     plan_windows,
+    read_config_coastlines,
+    resolve_set,
+    scale_max,
 )
 from rasterfield.timing import Timings, peak_memory
 
 log = logging.getLogger(__name__)
-
-NOT_IN_TILES = ("tiled builds neither nest refinement windows ([grid] finest) nor drop the "
-                "islands too small for the size field before it is final: size.tif is the base "
-                "level with every island; the mesher drops small islands and counts them")
 
 # A few cells more than the gradation halo needs, so float rounding of the path sums never
 # lets a source beyond it tie with one inside.
@@ -95,10 +129,13 @@ def gradation_halo(config: Config, grid: Grid) -> int:
     rate = config.size.gradation
     if not rate:
         return 0
+    from rasterfield.nesting import finest_of, nests
     from rasterfield.sizefield import floor_of
 
     floor = floor_of(config, grid)
-    s_max = max(min(fc.size_max for fc in config.fields), floor) * _scale_max(grid)
+    if nests(config, grid):  # a window's floor, at most a tenth of its cells, goes in too
+        floor = min(floor, config.size.floor or finest_of(config, grid) / 10)
+    s_max = max(min(fc.size_max for fc in config.fields), floor) * scale_max(grid)
     return math.ceil((s_max - floor) / (rate * grid.resolution)) + _GRADATION_SLACK
 
 
@@ -116,176 +153,328 @@ def stencil_halo(config: Config, grid: Grid) -> int:
 
 
 def read_inputs(config: Config, grid: Grid):
-    """The coastlines and sets of the one-process build (:func:`rasterfield.inputs.prepare`):
-    read, resolved and kept in reach of the whole grid and its halo, then checked by every
-    field's criterion. Returns ``(coastlines, sets, skipped, halo)``; coastlines None without
-    ``[coastlines]``. Raises ConfigError as the one-process build does."""
-    halo = _halo(config, grid)
-    coast, sets = _read_coastlines(config, grid, halo)
-    if coast is None:
+    """The coastlines and sets of the one-process build (:func:`rasterfield.inputs.prepare`),
+    read once, on the client: read, resolved and kept in reach of the whole grid and its halo,
+    then checked by every field's criterion. Returns ``(coastlines, sets, skipped, halo)``;
+    coastlines None without ``[coastlines]``. Raises ConfigError as the one-process build
+    does, and for sets with a ``clip``, which tiled builds do not cut yet."""
+    halo = halo_cells(config, grid)
+    if config.coastlines is None:
         return None, {}, {}, 0
-    coast, sets, skipped = _drop_outside(coast, sets, grid.padded(halo), config)
+    clipped = [name for name, s in config.sets.items() if s.clip is not None]
+    if clipped:
+        raise ConfigError(f"{config.path}: [sets.{clipped[0]}]: clip: tiled builds do not cut "
+                          "coastlines by a clip yet; build without --tiles")
+    work = grid.padded(halo)
+    coast = read_config_coastlines(config, grid, work)
+    sets = {name: resolve_set(config, coast, s) for name, s in config.sets.items()}
+    coast, sets, skipped = drop_outside(coast, sets, work, config)
     for fc in config.fields:
         criteria.of(fc).validate(fc, sets, coast.ids)
     return coast, sets, skipped, halo
 
 
-def _halo(config: Config, grid: Grid) -> int:
-    """The halo (cells) of ``grid``, as :func:`rasterfield.inputs.prepare` sets it."""
-    if config.coastlines is None:
-        return 0
-    reach = max(f.cutoff for f in config.fields) if config.grid.halo is None \
-        else config.grid.halo
-    return math.ceil(reach * _scale_max(grid) / grid.resolution) + 1 if reach > 0 else 0
-
-
-def _read_coastlines(config: Config, grid: Grid, halo: int):
-    """Every coastline of the config's file (GSHHS: of the lon/lat box the one-process build
-    reads, so the clipped polygons are the same) and the sets resolved to their positions;
-    (None, {}) without ``[coastlines]``."""
-    c = config.coastlines
-    if c is None:
-        return None, {}
-    if c.gshhs:
-        from rasterfield.coastlines import read_gshhs_coastlines
-
-        coast = read_gshhs_coastlines(c.gshhs, c.box or lonlat_envelope(grid.padded(halo)),
-                                      grid.crs, c.levels)
-    else:
-        from rasterfield.coastlines import read_coastlines
-
-        coast = read_coastlines(c.path, grid.crs, id_field=c.id, crs=c.crs, layer=c.layer)
-    return coast, {name: _resolve_set(config, coast, s) for name, s in config.sets.items()}
-
-
-def prepare_tile(config: Config, grid: Grid, box: Box) -> Inputs:
+def prepare_tile(config: Config, grid: Grid, box: Box, coast, sets: dict) -> Inputs:
     """The :class:`rasterfield.inputs.Inputs` of the cells ``box`` of ``grid`` as a grid of
-    their own: the coastlines in reach of it (none is not an error here: its coastline fields
-    are then f_max), its halo and the windows of its fields. The config's checks are the
-    client's (:func:`read_inputs`), once.
+    their own: the coastlines of ``coast`` (the client's, at least those in reach of the box)
+    that reach it (none is not an error here: its coastline fields are then f_max), its halo
+    and the windows of its fields. The config's checks are the client's (:func:`read_inputs`),
+    once.
 
     Raises GridError when the tile's largest array does not fit in memory.
     """
     tile = grid.window(box)
-    coast, sets = _read_coastlines(config, grid, _halo(config, grid))
-    halo = _halo(config, tile)
+    halo = halo_cells(config, tile)
     if coast is not None:
-        coast, sets = _in_reach(coast, sets, tile.padded(halo))
+        coast, sets, _ = in_reach(coast, sets, tile.padded(halo))
     inputs = Inputs(config, tile, tile.padded(halo), halo, coast, sets, {})
     # a field with a set that has no coastline in reach of the tile is f_max on all of it
-    # (plan_windows expects every set it reads to have one)
-    active, none = [], {}
-    for fc in config.fields:
-        c = criteria.of(fc)
-        if c.needs == "coastlines":
-            members = [sets[s] for s in c.sets(fc).values()] or [np.arange(len(coast))]
-            near = [tile.box if m.size else EMPTY for m in members]
-            if any(not m.size for m in members) and c.box(fc, near).empty:
-                none[fc.name] = FieldWindow(EMPTY, EMPTY)
-                continue
-        active.append(fc)
-    planned = Inputs(replace(config, fields=tuple(active)), tile, inputs.work, halo, coast,
-                     sets, {})
-    windows, inputs.all_array = plan_windows(planned)
-    inputs.windows = {**windows, **none}
+    inputs.windows, inputs.all_array = plan_windows(inputs)
     largest = max([w.array.size for w in inputs.windows.values()] + [inputs.all_array.size])
     check_memory(largest, BYTES_PER_CELL,
                  f"tile {tile.ny} x {tile.nx}: the largest array a field is computed on")
     return inputs
 
 
-def _in_reach(coast, sets, work: Grid):
-    """The coastlines (and their land) that reach ``work``, and the sets renumbered to them;
-    unlike :func:`rasterfield.inputs._drop_outside`, none in reach is no error, and nothing is
-    logged (every tile would repeat it)."""
-    box = shapely.box(*work.bounds)
-    keep = np.flatnonzero(shapely.intersects(coast.lines, box)
-                          | shapely.intersects(coast.land, box))
-    new_pos = np.full(len(coast), -1, np.int64)
-    new_pos[keep] = np.arange(keep.size)
-    kept = {name: new_pos[pos][new_pos[pos] >= 0] for name, pos in sets.items()}
-    return coast.subset(keep), kept
+@dataclass(frozen=True)
+class WindowPlan:
+    """A nested window of the first level, planned on the whole grid: its ``box`` (cells of the
+    grid), the fields computed in it (``only``: those active there on the base level), its
+    position among the first level's windows and the tile that computes and returns it."""
+
+    index: int
+    box: Box
+    only: tuple
+    owner: int
 
 
 @dataclass
 class TileTask:
-    """What a worker needs for one tile (sent with every task; a few hundred bytes)."""
+    """What a worker needs for one tile: the config, the tile, the box its base level is
+    computed on, the coastlines in reach (the client's, so the worker reads no coastline
+    file) and, for a plan round, the vertices of the candidate islands it reads; for the final
+    round, the first-level windows it computes and the bounds of those its size.pos leaves
+    out."""
 
     config: Config
     index: int
     tile: Box
-    halo: int  # cells the tile is grown by: gradation and bathymetry stencils
-    pos_tolerance: float
-    sample_step: int
-    plot_step: int  # block of the size.png minimum, 0: no plot
+    base: Box  # the cells the base level is computed on: the tile, its halos (and windows)
+    coastlines: object  # rasterfield.coastlines.Coastlines in reach, or None
+    sets: dict
+    halo: int  # the whole grid's (cells): what nested windows reach
+    pos_tolerance: float = 0.01
+    sample_step: int = 1
+    plot_step: int = 0  # block of the size.png minimum, 0: no plot
     outputs: frozenset = frozenset(OUTPUTS)  # what the client writes: the rest is not sent
+    vertices: tuple | None = None  # plan: (x, y, candidate) of the island vertices read here
+    nest: bool = False  # plan: return the under-resolved clusters and the active blocks
+    windows: tuple = ()  # final: WindowPlan of every window this task computes
+    holes: tuple = ()  # final: bounds of the first-level windows that meet the tile
+
+
+def _where(task: TileTask, grid: Grid) -> str:
+    t = task.tile
+    return (f"tile {task.index} (rows {t.row0}:{t.row1}, columns {t.col0}:{t.col1};"
+            f" bounds {[round(b, 6) for b in grid.window(t).bounds]})")
+
+
+def _guarded(body, task: TileTask):
+    """``body(grid)`` with its input errors as TileError naming the tile; other exceptions get
+    the same words as a note."""
+    from rasterfield.coastlines import CoastlineError
+
+    grid = grid_of(task.config.grid)
+    try:
+        return body(grid)
+    except (ConfigError, GridError, CoastlineError, ValueError, OSError) as exc:
+        raise TileError(f"{_where(task, grid)}: {exc}") from exc
+    except Exception as exc:
+        exc.add_note(_where(task, grid))
+        raise
+
+
+def plan_tile(task: TileTask) -> dict:
+    """The base level of one tile, for a plan round (a dask task; see the module docstring).
+
+    Returns ``smallest`` (per candidate island read here: ``(candidates, sizes)``, the
+    smallest bilinear size at its vertices in the tile, base level graded on its own),
+    ``clusters`` (boxes of the whole grid's cells: the 8-connected clusters of the tile's
+    under-resolved cells) and ``active`` (per field, ``(row0, col0, blocks)``: where it is
+    active, per :data:`rasterfield.nesting.ACTIVE_BLOCK` block of the whole grid) when
+    ``task.nest``, and the seconds and peak memory it took.
+
+    Raises TileError, naming the tile's rows, columns and bounds, when the inputs are bad.
+    """
+    t0 = time.perf_counter()
+    _reset_peak()
+
+    def body(grid):
+        from rasterfield.nesting import ACTIVE_BLOCK, under_resolved
+        from rasterfield.pipeline import level_size
+        from rasterfield.sizefield import floor_of
+
+        tile, config = task.tile, task.config
+        inputs = prepare_tile(config, grid, task.base, task.coastlines, task.sets)
+        inner = task.base.slices(tile)
+        k = ACTIVE_BLOCK
+        active, flag = {}, np.zeros(tile.shape, bool)
+
+        def sink(result):
+            if not task.nest:
+                return
+            rows, cols = np.nonzero(result.criterion[inner] < np.float32(result.config.f_max))
+            blocks = np.zeros(((tile.row1 - 1) // k - tile.row0 // k + 1,
+                               (tile.col1 - 1) // k - tile.col0 // k + 1), bool)
+            blocks[(rows + tile.row0) // k - tile.row0 // k,
+                   (cols + tile.col0) // k - tile.col0 // k] = True
+            active[result.config.name] = (tile.row0 // k, tile.col0 // k, blocks)
+            flag[:] |= under_resolved(result, grid.resolution)[inner]
+
+        judged = task.vertices is not None and len(task.vertices[0]) > 0
+        level = level_size(inputs, Timings(), floor_of(config, inputs.grid), sink=sink,
+                           grade=judged)
+        out = {"smallest": None, "clusters": [], "active": active}
+        if judged:
+            out["smallest"] = _smallest(level.size, task.base, grid, *task.vertices)
+        if task.nest:
+            out["clusters"] = _clusters(flag, tile)
+        return out
+
+    out = _guarded(body, task)
+    return {**out, "index": task.index, "seconds": time.perf_counter() - t0,
+            "peak_bytes": _peak()}
+
+
+def _smallest(size: np.ndarray, box: Box, grid: Grid, x, y, candidate):
+    """The smallest bilinear value of ``size`` (the cells ``box`` of ``grid``) at the points
+    (``x``, ``y``) of each ``candidate``, read as :func:`rasterfield.grid.bilinear` reads the
+    whole grid: the same fractional coordinates less a whole offset, so the same weights."""
+    from scipy import ndimage
+
+    if not len(x):
+        return np.empty(0, np.int64), np.empty(0)
+    row, col = grid.rowcol(x, y)
+    values = ndimage.map_coordinates(size, [row - box.row0, col - box.col0], order=1,
+                                     mode="nearest", output=np.float64)
+    ids, at = np.unique(candidate, return_inverse=True)
+    smallest = np.full(ids.size, np.inf)
+    np.minimum.at(smallest, at, values)
+    return ids, smallest
+
+
+def _clusters(flag: np.ndarray, tile: Box) -> list[Box]:
+    """The boxes (whole grid's cells) of the 8-connected clusters of ``flag`` (the tile's)."""
+    from scipy import ndimage
+
+    if not flag.any():
+        return []
+    labels, _ = ndimage.label(flag, structure=np.ones((3, 3), bool))
+    return [Box(s[0].start + tile.row0, s[0].stop + tile.row0, s[1].start + tile.col0,
+                s[1].stop + tile.col0) for s in ndimage.find_objects(labels)]
+
+
+def merge_boxes(boxes) -> list[Box]:
+    """Boxes that overlap or touch (8-connected: a shared edge or corner) merged into their
+    bounding box, until none do; sorted north-west first, by their first row then column.
+
+    On the boxes of the clusters of flagged cells grown by :data:`rasterfield.nesting.MARGIN`
+    (and clipped to the grid) this gives :func:`rasterfield.nesting.refine_boxes` of the whole
+    flag, in its order, from any cut of the clusters into pieces (a tile's): the result is the
+    smallest union of boxes, none touching another, that holds them all, and merging only ever
+    stays inside it.
+    """
+    import shapely
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    b = np.array([[x.row0, x.row1, x.col0, x.col1] for x in boxes if not x.empty],
+                 np.int64).reshape(-1, 4)
+    while len(b) > 1:
+        # closed rectangles of cell edges meet exactly when their cells are 8-connected
+        geoms = shapely.box(b[:, 2], b[:, 0], b[:, 3], b[:, 1])
+        i, j = shapely.STRtree(geoms).query(geoms, predicate="intersects")
+        n, label = csgraph.connected_components(sparse.coo_matrix(
+            (np.ones(i.size), (i, j)), shape=(len(b), len(b))), directed=False)
+        if n == len(b):
+            break
+        lo = np.full((n, 2), np.iinfo(np.int64).max)
+        hi = np.full((n, 2), np.iinfo(np.int64).min)
+        np.minimum.at(lo, label, b[:, [0, 2]])
+        np.maximum.at(hi, label, b[:, [1, 3]])
+        b = np.column_stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]])
+    order = np.lexsort((b[:, 2], b[:, 0]))
+    return [Box(*map(int, r)) for r in b[order]]
 
 
 def compute_tile(task: TileTask) -> dict:
-    """One tile of a tiled build, computed from the config alone (a dask task).
+    """One tile of a tiled build (a dask task), from the config and the coastlines sent.
 
     Returns a dict of the tile's arrays (float32, shape ``tile.shape``): ``size`` (the final,
     graded size), ``land`` (bool, or None without coastlines), ``fields`` (per field: name,
     criterion, size and the summary numbers), ``pos`` (the tile's SQ records and their
-    largest relative error), the median samples, the seconds and peak memory it took.
+    largest relative error), ``windows`` (the nested windows this tile owns, every level, with
+    their sizes, width criteria and SQ records), the median samples, the seconds and peak
+    memory it took.
 
     Raises TileError, naming the tile's rows, columns and bounds, when the inputs are bad
     (ConfigError, GridError, CoastlineError, ValueError, OSError); other exceptions get the
     same words as a note.
     """
-    from rasterfield.coastlines import CoastlineError
-    from rasterfield.pipeline import size_grid
-    from rasterfield.rasterize import land_mask
-
     t0 = time.perf_counter()
     _reset_peak()
-    config, tile = task.config, task.tile
-    grid = grid_of(config.grid)
-    where = (f"tile {task.index} (rows {tile.row0}:{tile.row1}, columns {tile.col0}:{tile.col1};"
-             f" bounds {[round(b, 6) for b in grid.window(tile).bounds]})")
-    try:
-        # the tile, its gradation halo, and one row south and column east for size.pos
-        grown = (tile.grown(task.halo) | Box(tile.row0, tile.row1 + 1, tile.col0,
-                                             tile.col1 + 1)) & grid.box
-        inputs = prepare_tile(config, grid, grown)
-        inner = grown.slices(tile)
-        fields = []
-
-        def sink(result):
-            f, s = result.criterion[inner], result.size[inner]
-            fields.append({"name": result.config.name,
-                           "criterion": f.copy() if layout.CRITERIA_DIR in task.outputs else None,
-                           "size": s.copy() if layout.FIELDS_DIR in task.outputs else None,
-                           "size_min": float(s.min()), "size_max": float(s.max()),
-                           "criterion_min": float(f.min()), "sample": _sample(s, tile, task),
-                           "work_cells": result.info["work_cells"]})
-
-        sg = size_grid(config, sink=sink, inputs=inputs)
-        land = None
-        if inputs.coastlines is not None:
-            land = land_mask(inputs.coastlines, inputs.grid)[inner]
-        pos = None
-        if layout.SIZE_POS in task.outputs:
-            from rasterfield.io.pos import tile_quads
-
-            pos_part = grown.slices(Box(tile.row0, min(tile.row1 + 1, grid.ny), tile.col0,
-                                        min(tile.col1 + 1, grid.nx)))
-            pos = tile_quads(sg.size[pos_part], grid, tile, task.pos_tolerance)
-        size = sg.size[inner].copy()
-    except (ConfigError, GridError, CoastlineError, ValueError, OSError) as exc:
-        raise TileError(f"{where}: {exc}") from exc
-    except Exception as exc:
-        exc.add_note(where)
-        raise
+    out = _guarded(lambda grid: _compute(task, grid), task)
     plot = None
     if task.plot_step:
         from skimage.measure import block_reduce
 
-        plot = block_reduce(size, (task.plot_step,) * 2, np.min, cval=np.inf)
-    return {"index": task.index, "tile": tile, "size": size, "land": land, "fields": fields,
-            "pos": pos, "sample": _sample(size, tile, task), "plot": plot,
-            "cells": grown.size, "work_cells": sg.work_cells["total"],
+        plot = block_reduce(out["size"], (task.plot_step,) * 2, np.min, cval=np.inf)
+    return {**out, "index": task.index, "tile": task.tile, "plot": plot,
+            "sample": _sample(out["size"], task.tile, task),
             "seconds": time.perf_counter() - t0, "peak_bytes": _peak()}
+
+
+def _compute(task: TileTask, grid: Grid) -> dict:
+    from rasterfield import nesting
+    from rasterfield.pipeline import level_size
+    from rasterfield.rasterize import land_mask
+    from rasterfield.sizefield import floor_of
+
+    config, tile, base = task.config, task.tile, task.base
+    inputs = prepare_tile(config, grid, base, task.coastlines, task.sets)
+    inner = base.slices(tile)
+    fields = []
+
+    def sink(result):
+        f, s = result.criterion[inner], result.size[inner]
+        fields.append({"name": result.config.name,
+                       "criterion": f.copy() if layout.CRITERIA_DIR in task.outputs else None,
+                       "size": s.copy() if layout.FIELDS_DIR in task.outputs else None,
+                       "size_min": float(s.min()), "size_max": float(s.max()),
+                       "criterion_min": float(f.min()), "sample": _sample(s, tile, task),
+                       "work_cells": result.info["work_cells"]})
+
+    # with windows, the gradation is applied across the levels once they are all known
+    level = level_size(inputs, Timings(), floor_of(config, inputs.grid), sink=sink,
+                       grade=not task.windows)
+    work_cells = sum(level.field_cells.values()) + level.work.all_cells
+    windows = []
+    if task.windows:
+        # the windows of the whole grid (not of the tile's grid): the same cells and numbers
+        whole = Inputs(config, grid, grid.padded(task.halo), task.halo, task.coastlines,
+                       task.sets, {})
+        windows = nesting.refine(whole, None, None, Timings(), nesting.finest_of(config, grid),
+                                 level_size, first=[(w.box, list(w.only))
+                                                    for w in task.windows])
+        if config.size.gradation:
+            shifted = [w if w.parent is not None else replace(w, box=Box(
+                w.box.row0 - base.row0, w.box.row1 - base.row0, w.box.col0 - base.col0,
+                w.box.col1 - base.col0)) for w in windows]
+            nesting.grade(level.size, inputs.grid, shifted, config.size.gradation)
+    land = None
+    if inputs.coastlines is not None:
+        land = land_mask(inputs.coastlines, inputs.grid)[inner]
+    pos = None
+    if layout.SIZE_POS in task.outputs:
+        from rasterfield.io.pos import tile_quads
+
+        ext = base.slices(_ext(grid, tile))
+        pos = tile_quads(level.size[ext], grid, tile, task.pos_tolerance, holes=task.holes)
+    return {"size": level.size[inner].copy(), "land": land, "fields": fields, "pos": pos,
+            "windows": _owned(task, windows), "cells": base.size, "work_cells": work_cells}
+
+
+def _owned(task: TileTask, windows: list) -> list[dict]:
+    """The windows of ``windows`` (:func:`rasterfield.nesting.refine`'s, the first level's in
+    the order of ``task.windows``) under a first-level window this task owns, parents first:
+    what the client writes."""
+    root = []
+    for k, w in enumerate(windows):
+        root.append(k if w.parent is None else root[w.parent])
+    out = []
+    for k, w in enumerate(windows):
+        plan = task.windows[root[k]]
+        if plan.owner != task.index:
+            continue
+        siblings = [j for j, v in enumerate(windows) if v.parent == w.parent
+                    and root[j] == root[k]]
+        pos = None
+        if layout.SIZE_POS in task.outputs:
+            from rasterfield.io.pos import tile_quads
+
+            holes = [v.grid.bounds for v in windows if v.parent == k]
+            pos = tile_quads(w.size, w.grid, w.grid.box, task.pos_tolerance, holes=holes)
+        out.append({"key": (plan.index, k), "parent": None if w.parent is None
+                    else (plan.index, w.parent), "sibling": siblings.index(k),
+                    "level": w.level, "grid": w.grid, "size": w.size, "criteria": w.criteria,
+                    "work_cells": w.work_cells, "largest": w.largest, "pos": pos})
+    return out
+
+
+def _ext(grid: Grid, tile: Box) -> Box:
+    """The tile and the first row south and column east of it, where the grid has them: the
+    far nodes of size.pos's lattice cells across its seams."""
+    return Box(tile.row0, min(tile.row1 + 1, grid.ny), tile.col0, min(tile.col1 + 1, grid.nx))
 
 
 def _sample(a: np.ndarray, tile: Box, task: TileTask) -> np.ndarray:
@@ -360,18 +549,17 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         manifest lists what was written; a build without size.pos, size.structured or the
         criteria is not one ``mesh`` reuses.
 
-    Returns the report written to ``build.json``: the one-process report's keys, with
-    ``tiles`` (side, count, halo for gradation and stencils, per-tile seconds and peak memory: largest and
-    median) and ``workers``. The field summaries leave out the criteria's own notes and the
-    windows (they are per tile).
+    Returns the report written to ``build.json``: the one-process report's keys (with
+    ``islands`` and ``nesting`` as it writes them), with ``tiles`` (side, count, halo for
+    gradation and stencils, rounds, per-tile seconds and peak memory: largest and median, of
+    the last round and of the plan rounds) and ``workers``. The field summaries leave out the
+    criteria's own notes and the windows (they are per tile).
 
     Raises TileError (naming the tile's bounds) when a tile fails, after cancelling the rest.
     """
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, LocalCluster
 
-    log.warning("%s", NOT_IN_TILES)
-
-    from rasterfield.progress import progress
+    from rasterfield import nesting
     from rasterfield.sizefield import floor_of
     from rasterfield.transaction import manifest
 
@@ -388,6 +576,7 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
     with timings.stage("read coastlines"):
         coast, sets, skipped, halo = read_inputs(config, grid)  # fail early, before a cluster
     g_halo = gradation_halo(config, grid) + stencil_halo(config, grid)
+    nest = nesting.nests(config, grid)
     sample_step = max(1, math.ceil(math.sqrt(grid.size / _SAMPLE_CELLS)))
     plot_step = max(1, math.ceil(max(grid.shape) / 1500)) if plot else 0
     plot_note = None
@@ -396,7 +585,6 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
                      f"{plot_step}-cell blocks it shows")
         log.warning("%s", plot_note)
         plot, plot_step = False, 0
-    land = coast is not None
     with ExitStack() as stack:
         if client is None:
             with timings.stage("start cluster"):
@@ -408,29 +596,33 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         n_workers = len(info.get("workers", {}))
         if "dashboard" in info.get("services", {}):
             log.info("dask dashboard: %s", client.dashboard_link)
+        run = _Rounds(client, config, grid, boxes, halo, g_halo)
+        with timings.stage("plan rounds: islands, nesting"):
+            coast, sets, islands, plan = _settle(run, coast, sets, nest)
+        if islands["dropped"]:
+            skipped = {**skipped, ISLANDS_DROPPED: islands["dropped"]}
+        first = _first_level(config, grid, boxes, plan) if nest else []
+        tasks = [_final_task(config, grid, i, b, halo, g_halo, coast, sets, first,
+                             pos_tolerance=pos_tolerance, sample_step=sample_step,
+                             plot_step=plot_step, outputs=outputs)
+                 for i, b in enumerate(boxes)]
+        land = coast is not None
+        stats = _Stats(config, grid, plot_step)
+        windows = _Windows(folder, outputs)
         with ExitStack() as files:
             with timings.stage("open outputs"):
                 out = _open_outputs(files, folder, config, grid, outputs, land)
-            tasks = [TileTask(config, i, b, g_halo, pos_tolerance, sample_step, plot_step,
-                              outputs) for i, b in enumerate(boxes)]
-            run = uuid.uuid4().hex[:12]  # keys of their own: no result of another build
-            futures = client.map(compute_tile, tasks, pure=False,
-                                 key=[f"rasterfield-tile-{i}-{run}" for i in range(len(tasks))])
-            stats = _Stats(config, grid, plot_step)
-            with timings.stage("tiles"), progress(len(tasks), "tiles", unit="tiles") as bar:
-                try:
-                    for future in as_completed(futures):
-                        r = future.result()
-                        future.release()
-                        _write_tile(out, r)
-                        stats.add(r)
-                        bar.update(1)
-                except BaseException:
-                    client.cancel(futures)
-                    raise
-            del futures
+
+            def write(r):
+                _write_tile(out, r)
+                windows.write(r["windows"], out.get("pos"))
+                stats.add(r)
+
+            with timings.stage("tiles"):
+                run.map(compute_tile, tasks, "tiles", write)
             with timings.stage("overviews, close outputs"):
                 files.close()
+        window_files, window_report = windows.finish(nesting.finest_of(config, grid))
     if plot:
         from rasterfield.plot import plot_size, size_range_km
 
@@ -452,22 +644,26 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         "size": {"min": stats.size_min, "median": float(np.median(np.concatenate(
             stats.samples))), "max": stats.size_max},
         "fields": stats.field_summaries(),
+        "islands": islands,
         "coastlines": {"kept": len(coast) if coast else 0,
                        "invalid_polygons": coast.invalid if coast else 0,
                        "skipped": skipped,
                        "sets": {k: int(v.size) for k, v in sets.items()}},
+        "nesting": window_report,
         "pos": ({"cells": out["pos"].count, "grid_cells": grid.size,
                  "max_rel_error": out["pos"].max_rel_error,
                  "bytes": (folder / layout.SIZE_POS).stat().st_size,
-                 "tolerance": pos_tolerance, "quadtrees": "one per tile, none crossing a seam"}
+                 "tolerance": pos_tolerance,
+                 "quadtrees": "one per tile and one per window, none crossing a seam"}
                 if "pos" in out else None),
         "tiles": {"side": int(tiles), "count": len(boxes), "halo_cells": g_halo,
-                  "computed_cells": stats.computed_cells,
+                  "rounds": run.rounds, "computed_cells": stats.computed_cells,
                   "seconds": _largest_median(stats.seconds),
-                  "peak_memory_bytes": _largest_median(stats.peaks)},
+                  "peak_memory_bytes": _largest_median(stats.peaks),
+                  "plan_rounds": run.plan_stats()},
         "workers": n_workers,
         "outputs": sorted(outputs),
-        "left_out": [n for n in (plot_note, NOT_IN_TILES) if n],
+        "left_out": [n for n in (plot_note,) if n],
         "timings_s": timings.stages,
         "peak_memory_after_stage_bytes": timings.peaks,
         "total_s": time.perf_counter() - t_start,
@@ -476,9 +672,296 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
     report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / grid.size
     written = [f for f in layout.build_files(config, plot) if f != layout.BUILD_JSON
                and (f in outputs or f.split("/")[0] in outputs)]
-    report["manifest"] = manifest(folder, written)
+    report["manifest"] = manifest(folder, written + window_files)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
+
+
+ISLANDS_DROPPED = "island too small for the mesh ([mesh] min_island_area)"
+"""The reason dropped islands are counted under (:data:`rasterfield.pipeline.ISLANDS_DROPPED`)."""
+
+
+class _Rounds:
+    """Rounds of tile tasks on one client: each a map over the tiles, results handled on the
+    client as they come, failures cancelling the rest."""
+
+    def __init__(self, client, config, grid, boxes, halo, g_halo):
+        self.client, self.config, self.grid, self.boxes = client, config, grid, boxes
+        self.halo, self.g_halo = halo, g_halo
+        self.rounds = 0
+        self._plan_seconds, self._plan_peaks = [], []
+
+    def map(self, fn, tasks, what, handle) -> None:
+        from distributed import as_completed
+
+        from rasterfield.progress import progress
+
+        self.rounds += 1
+        run = uuid.uuid4().hex[:12]  # keys of their own: no result of another build
+        futures = self.client.map(fn, tasks, pure=False,
+                                  key=[f"rasterfield-tile-{i}-{run}" for i in range(len(tasks))])
+        with progress(len(tasks), what, unit="tiles") as bar:
+            try:
+                for future in as_completed(futures):
+                    r = future.result()
+                    future.release()
+                    handle(r)
+                    bar.update(1)
+            except BaseException:
+                self.client.cancel(futures)
+                raise
+
+    def plan(self, coast, sets, vertices, nest: bool, candidates: int = 0) -> "_Plan":
+        """One plan round (:func:`plan_tile`): the base level of every tile with the
+        coastlines ``coast``; ``vertices`` (:func:`_vertices`, or None) the island vertices the
+        tiles read, of ``candidates`` islands."""
+        from rasterfield.nesting import ACTIVE_BLOCK as k
+
+        grid = self.grid
+        plan = _Plan(np.full(candidates, np.inf), [],
+                     {fc.name: np.zeros((-(-grid.ny // k), -(-grid.nx // k)), bool)
+                      for fc in self.config.fields} if nest else {})
+        tasks = []
+        for i, b in enumerate(self.boxes):
+            base = (b.grown(self.g_halo) | _ext(grid, b)) & grid.box
+            c, s = _sent(coast, sets, grid, base, self.halo)
+            v = None
+            if vertices is not None:
+                mine = vertices[2] == i
+                v = (vertices[0][mine], vertices[1][mine], vertices[3][mine])
+            tasks.append(TileTask(self.config, i, b, base, c, s, self.halo, vertices=v,
+                                  nest=nest))
+
+        def handle(r):
+            plan.add(r)
+            self._plan_seconds.append(r["seconds"])
+            self._plan_peaks.append(r["peak_bytes"])
+
+        self.map(plan_tile, tasks, f"plan round {self.rounds + 1}", handle)
+        return plan
+
+    def plan_stats(self) -> dict | None:
+        if not self._plan_seconds:
+            return None
+        return {"seconds": _largest_median(self._plan_seconds),
+                "peak_memory_bytes": _largest_median(self._plan_peaks)}
+
+
+@dataclass
+class _Plan:
+    """What a plan round found: the smallest size along each candidate island, the
+    under-resolved clusters (boxes) and where each field is active (blocks of the grid)."""
+
+    smallest: np.ndarray
+    clusters: list
+    active: dict
+
+    def add(self, r: dict) -> None:
+        if r["smallest"] is not None:
+            ids, values = r["smallest"]
+            np.minimum.at(self.smallest, ids, values)
+        self.clusters += r["clusters"]
+        for name, (row0, col0, blocks) in r["active"].items():
+            self.active[name][row0:row0 + blocks.shape[0], col0:col0 + blocks.shape[1]] |= blocks
+
+
+def _sent(coast, sets, grid: Grid, box: Box, halo: int):
+    """The coastlines (and sets renumbered) in reach of the cells ``box``: what a task is sent."""
+    if coast is None:
+        return None, {}
+    c, s, _ = in_reach(coast, sets, grid.window(box).padded(halo))
+    return c, s
+
+
+def _settle(run: _Rounds, coast, sets: dict, nest: bool):
+    """Drop the islands too small for the size field as
+    :func:`rasterfield.pipeline.settled_size_grid` does, by plan rounds (module docstring).
+
+    Returns the coastlines and sets without them, the ``islands`` report and the last plan
+    round (None when there was none and the build does not nest).
+    """
+    from rasterfield.pipeline import ISLAND_PASSES
+
+    config, grid = run.config, run.grid
+    bounds = config.mesh.bounds or grid.bounds
+    min_area = config.mesh.min_island_area
+    dropped, passes, plan = [], 0, None
+    while True:
+        passes += 1
+        cand, area = _candidates(coast, sets, bounds)
+        if min_area is not None or not cand.size:
+            threshold, plan = (np.float64(min_area) if min_area is not None else 0.0), None
+        else:
+            plan = run.plan(coast, sets, _vertices(coast, cand, grid, run.boxes), nest,
+                            cand.size)
+            threshold = _island_factor() * plan.smallest ** 2
+        small = cand[area < threshold]
+        if not small.size or passes == ISLAND_PASSES:
+            break
+        dropped += [coast.ids[k] for k in small]
+        log.info("%d island(s) too small for the size field are dropped; computing the size "
+                 "grid again without them", small.size)
+        coast, sets = _without(coast, sets, small)
+    if nest and plan is None:
+        plan = run.plan(coast, sets, None, nest)
+    return coast, sets, {"dropped": len(dropped), "dropped_ids": dropped, "passes": passes,
+                         "settled": not small.size,
+                         "still_too_small": [coast.ids[k] for k in small]}, plan
+
+
+def _island_factor() -> float:
+    from rasterfield.geometry import ISLAND_FACTOR
+
+    return ISLAND_FACTOR
+
+
+def _candidates(coast, sets: dict, bounds):
+    """The islands judged by their size (:func:`rasterfield.geometry.island_candidates`) but
+    those named in a set (a field was asked for them), and their areas."""
+    from rasterfield.geometry import island_candidates
+
+    cand, area = island_candidates(coast, bounds)
+    named = np.concatenate([np.empty(0, np.int64), *sets.values()])
+    keep = ~np.isin(cand, named)
+    return cand[keep], area[keep]
+
+
+def _vertices(coast, cand: np.ndarray, grid: Grid, boxes: list[Box]):
+    """The vertices of the candidate islands' coastlines, each with the tile that reads it (the
+    one holding the north-west cell of its bilinear stencil, clamped to the grid):
+    ``(x, y, tile, candidate)``, ``candidate`` an index into ``cand``."""
+    import shapely
+
+    xy, where = shapely.get_coordinates(coast.lines[cand], return_index=True)
+    row, col = grid.rowcol(xy[:, 0], xy[:, 1])
+    r = np.clip(np.floor(row), 0, grid.ny - 1).astype(np.int64)
+    c = np.clip(np.floor(col), 0, grid.nx - 1).astype(np.int64)
+    side = boxes[0].shape[0]
+    per_row = -(-grid.nx // side)
+    return xy[:, 0], xy[:, 1], (r // side) * per_row + c // side, where
+
+
+def _without(coast, sets: dict, drop: np.ndarray):
+    """The coastlines without those at positions ``drop`` (never a set's), sets renumbered."""
+    keep = np.setdiff1d(np.arange(len(coast)), drop)
+    new_pos = np.full(len(coast), -1, np.int64)
+    new_pos[keep] = np.arange(keep.size)
+    return coast.subset(keep), {name: new_pos[pos] for name, pos in sets.items()}
+
+
+def _first_level(config: Config, grid: Grid, boxes: list[Box], plan: _Plan) -> list[WindowPlan]:
+    """The first level's windows of the whole grid (:func:`rasterfield.nesting.refine`'s),
+    from a plan round's clusters and active blocks, each owned by the tile holding its
+    north-west cell."""
+    from rasterfield.nesting import ACTIVE_BLOCK as k
+    from rasterfield.nesting import MARGIN
+
+    merged = merge_boxes([b.grown(MARGIN) & grid.box for b in plan.clusters])
+    side = boxes[0].shape[0]
+    per_row = -(-grid.nx // side)
+    out = []
+    for i, b in enumerate(merged):
+        only = tuple(fc.name for fc in config.fields if plan.active[fc.name][
+            b.row0 // k:-(-b.row1 // k), b.col0 // k:-(-b.col1 // k)].any())
+        out.append(WindowPlan(i, b, only, (b.row0 // side) * per_row + b.col0 // side))
+    return out
+
+
+def _final_task(config, grid, index, tile, halo, g_halo, coast, sets, first, **kwargs):
+    """The task of a tile in the last round: its base level's box (with gradation, grown by
+    the halo around the tile and the windows it owns, and holding every window within that
+    halo, whose minima it takes in), the windows it computes and the coastlines they reach."""
+    ext = _ext(grid, tile)
+    owned = [w for w in first if w.owner == index]
+    if config.size.gradation and first:
+        zone = ext
+        for w in owned:
+            zone = zone | w.box.grown(1)
+        zone = zone & grid.box
+        near = zone.grown(g_halo)
+        needed = [w for w in first if not (w.box & near).empty]
+        base = near & grid.box
+        for w in needed:
+            base = base | w.box
+    else:
+        needed = owned
+        base = (tile.grown(g_halo) | ext) & grid.box
+    reach = base
+    for w in needed:
+        reach = reach | w.box
+    c, s = _sent(coast, sets, grid, reach, halo)
+    holes = tuple(grid.window(w.box).bounds for w in first if not (w.box & ext).empty)
+    return TileTask(config, index, tile, base, c, s, halo, windows=tuple(needed), holes=holes,
+                    **kwargs)
+
+
+class _Windows:
+    """The nested windows as the tiles return them: written under names of their own, then,
+    once all are in, renamed to the one-process build's (:func:`rasterfield.layout.window_tif`,
+    in the order :func:`rasterfield.nesting.refine` lists them: level by level, each parent's
+    children in its order)."""
+
+    def __init__(self, folder: Path, outputs):
+        self.folder, self.outputs = folder, outputs
+        self.windows = {}  # key -> summary
+
+    def write(self, windows: list, pos) -> None:
+        from rasterfield.io.geotiff import write_geotiff
+
+        for w in windows:
+            key = w["key"]
+            files = {}
+            if layout.SIZE_TIF in self.outputs:
+                files["size"] = f"{layout.WINDOWS_DIR}/tile-{key[0]}-{key[1]}.tif"
+                write_geotiff(self.folder / files["size"], w["size"], w["grid"],
+                              f"size (level {w['level']})")
+                for name, crit in w["criteria"].items():
+                    files[name] = f"{layout.WINDOWS_DIR}/tile-{key[0]}-{key[1]}/{name}.tif"
+                    write_geotiff(self.folder / files[name], crit, w["grid"],
+                                  f"criterion of {name} (level {w['level']})")
+            if pos is not None:
+                pos.write(*w["pos"])
+            self.windows[key] = {"key": key, "parent": w["parent"], "sibling": w["sibling"],
+                                 "level": w["level"], "grid": w["grid"],
+                                 "size_min": float(w["size"].min()), "files": files,
+                                 "work_cells": w["work_cells"]}
+
+    def finish(self, finest: float) -> tuple[list, dict]:
+        """Rename the files into place; returns them and build.json's ``nesting``."""
+        from rasterfield import nesting
+
+        ordered, index = [], {}
+        for level in sorted({w["level"] for w in self.windows.values()}):
+            mine = [w for w in self.windows.values() if w["level"] == level]
+            mine.sort(key=lambda w: (w["key"][0], 0) if w["parent"] is None
+                      else (index[w["parent"]], w["sibling"]))
+            for w in mine:
+                index[w["key"]] = len(ordered)
+                ordered.append(w)
+        files, listed = [], []
+        for k, w in enumerate(ordered):
+            names = {"size": layout.window_tif(w["level"], k)}
+            names.update({name: layout.window_criterion_tif(w["level"], k, name)
+                          for name in w["files"] if name != "size"})
+            for name, tmp in w["files"].items():
+                (self.folder / names[name]).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(self.folder / tmp, self.folder / names[name])
+                files.append(names[name])
+            tmp_dir = self.folder / layout.WINDOWS_DIR / f"tile-{w['key'][0]}-{w['key'][1]}"
+            if tmp_dir.is_dir():
+                tmp_dir.rmdir()
+            g = w["grid"]
+            listed.append({"level": w["level"], "bounds": list(g.bounds),
+                           "resolution": g.resolution, "shape": list(g.shape),
+                           "parent": None if w["parent"] is None else index[w["parent"]],
+                           "work_cells": w["work_cells"], "size_min": w["size_min"],
+                           "size": names["size"],
+                           "criteria": {n: f for n, f in names.items() if n != "size"}})
+        report = nesting.report([], finest)
+        report["windows"] = listed
+        report["levels"] = max((w["level"] for w in ordered), default=0)
+        report["planned"] = "on the whole grid; each window computed by one tile"
+        return files, report
 
 
 def _open_outputs(stack: ExitStack, folder: Path, config: Config, grid: Grid, outputs,

@@ -408,7 +408,7 @@ def _outside_holes(records, nodes, x, y, r0, r1, c0, c1, holes):
     return np.concatenate(keep + out)
 
 
-def tile_quads(values, grid, box, tolerance=0.01) -> tuple[np.ndarray, float]:
+def tile_quads(values, grid, box, tolerance=0.01, holes=()) -> tuple[np.ndarray, float]:
     """The SQ records of one tile of an adaptive view, for :func:`pos_stream`: a quadtree of
     its own whose quadrangles never cross the tile's seams.
 
@@ -430,6 +430,10 @@ def tile_quads(values, grid, box, tolerance=0.01) -> tuple[np.ndarray, float]:
         The tile, in ``grid``'s cell indices.
     tolerance : float, optional
         Largest relative error at any node of a merged block (see :func:`write_pos`).
+    holes : sequence of (xmin, ymin, xmax, ymax), optional
+        Bounds of nested windows (on the grid's cell edges) whose own quadrangles fill them:
+        taken out of the tile's, as :func:`write_nested_pos` does (they may reach beyond the
+        tile).
 
     Returns
     -------
@@ -456,7 +460,10 @@ def tile_quads(values, grid, box, tolerance=0.01) -> tuple[np.ndarray, float]:
     x = np.concatenate(([xmin] if pad[1][0] else [], x, [xmax] if pad[1][1] else []))
     y = np.concatenate(([ymax] if pad[0][0] else [], y, [ymin] if pad[0][1] else []))
     r0q, r1q, c0q, c1q, max_err = _quadtree(nodes, x, y, float(tolerance))
-    return _quad_records(nodes, x, y, r0q, r1q, c0q, c1q), max_err
+    records = _quad_records(nodes, x, y, r0q, r1q, c0q, c1q)
+    if len(holes):
+        records = _outside_holes(records, nodes, x, y, r0q, r1q, c0q, c1q, holes)
+    return records, max_err
 
 
 class PosStream:
