@@ -10,6 +10,7 @@ worker processes.
 """
 
 import json
+from dataclasses import replace
 import os
 import re
 
@@ -31,8 +32,10 @@ from conftest import write_coast, write_config
 from test_pos import max_rel_error_of_quads, quads_read_by_gmsh
 from test_windows import GRID, RES, fields_for, random_scene
 
-# tiled builds do not nest (yet): compare with one-process builds that do not either
-GRID = {**GRID, "finest": RES}
+# the random scenes nest two levels (tiled builds plan the windows on the whole grid); FLAT
+# turns nesting off, for the checks of size.pos against the base grid alone
+FLAT = {**GRID, "finest": RES}
+GRID = {**GRID, "finest": RES / 4}
 
 distributed = pytest.importorskip("distributed")
 
@@ -69,24 +72,25 @@ def assert_same_build(one, tiled, out_one, out_tiled):
             assert a[k] == b[k] or (np.isnan(a[k]) and np.isnan(b[k])), (a["name"], k)
 
 
-def scene(tmp_path, seed, size=None):
+def scene(tmp_path, seed, size=None, grid=GRID):
     rng = np.random.default_rng(seed)
     geoms, names = random_scene(rng)
     write_coast(tmp_path / "coast.gpkg", geoms, names)
     sets, fields = fields_for(names, rng)
-    return load_config(write_config(tmp_path / "c.toml", GRID, {"path": "coast.gpkg",
+    return load_config(write_config(tmp_path / "c.toml", grid, {"path": "coast.gpkg",
                                                                "id": "name"}, sets, fields,
                                     size=size)), geoms
 
 
-@pytest.mark.parametrize("seed", [0, 3])
+@pytest.mark.parametrize("seed, grid", [(0, GRID), (3, FLAT)])
 def test_tiled_build_equals_one_process_build_where_coastlines_cross_seams(
-        tmp_path, client, session, seed):
+        tmp_path, client, session, seed, grid):
     side = 16
-    cfg, geoms = scene(tmp_path, seed)
+    cfg, geoms = scene(tmp_path, seed, grid=grid)
     one = rf.build(cfg, tmp_path / "one")
     tiled = rf.build(cfg, tmp_path / "tiled", tiles=side, client=client)
     assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    assert bool(one["nesting"]["windows"]) == (grid is GRID)
     # not vacuous: coastlines cross seams, and a field's window spans many tiles
     grid = Grid.from_bounds(GRID["bounds"], RES, GRID["crs"])
     seams = shapely.multilinestrings(
@@ -113,10 +117,35 @@ def test_tiled_build_equals_one_process_build_where_coastlines_cross_seams(
             * (quads[:, 4:8].max(1) - quads[:, 4:8].min(1))).sum()
     xmin, ymin, xmax, ymax = grid.bounds
     assert area == pytest.approx((xmax - xmin) * (ymax - ymin), rel=1e-12)
+    if one["nesting"]["windows"]:
+        assert_pos_is_the_nested_field(tmp_path / "one", one, tmp_path / "tiled", grid)
+        return
     size, _ = read_tif(tmp_path / "tiled" / "size.tif")
     worst = max_rel_error_of_quads(quads, size.astype(np.float64), grid)
     assert worst <= 0.01 + 1e-9
     assert worst == pytest.approx(tiled["pos"]["max_rel_error"], abs=1e-7)
+
+
+def assert_pos_is_the_nested_field(out_one, one, out_tiled, grid, seed=5):
+    """What gmsh reads from the tiled size.pos, at points all over the grid and inside every
+    window, is the one-process nested field (the composite of its levels, as gmsh reads its
+    size.pos) within the tolerance (gmsh initialised)."""
+    import gmsh
+
+    from rasterfield.nesting import composite, read_levels
+
+    windows = one["nesting"]["windows"]
+    levels = [(read_tif(out_one / "size.tif")[0], grid)] + [
+        (v, g) for v, g, _ in read_levels(out_one, one)]
+    rng = np.random.default_rng(seed)
+    pts = [rng.uniform(grid.bounds[:2], grid.bounds[2:], (300, 2))]
+    pts += [rng.uniform(w["bounds"][:2], w["bounds"][2:], (60, 2)) for w in windows]
+    pts = np.concatenate(pts)
+    expected = composite(levels, pts[:, 0], pts[:, 1])
+    gmsh.merge(str(out_tiled / "size.pos"))
+    tag = gmsh.view.getTags()[-1]
+    got = np.array([gmsh.view.probe(tag, x, y, 0.0)[0][0] for x, y in pts])
+    np.testing.assert_allclose(got, expected, rtol=0.0101)
 
 
 def test_gradation_is_exact_across_seams_and_reaches_over_several_tiles(tmp_path, client):
@@ -300,8 +329,11 @@ def test_outputs_writes_only_what_is_asked_and_the_same_numbers(tmp_path, client
     (tmp_path / "tiled").mkdir()
     tiled = write_tiled_build(cfg, tmp_path / "tiled", 24, client=client,
                               outputs=["size.tif"])
-    assert sorted(p.name for p in (tmp_path / "tiled").iterdir()) == ["build.json", "size.tif"]
-    assert list(tiled["manifest"]) == ["size.tif"] and tiled["pos"] is None
+    windows = ["windows"] if one["nesting"]["windows"] else []  # the nested levels of size.tif
+    assert sorted(p.name for p in (tmp_path / "tiled").iterdir()) == ["build.json", "size.tif",
+                                                                      *windows]
+    assert [f for f in tiled["manifest"] if not f.startswith("windows/")] == ["size.tif"]
+    assert tiled["pos"] is None
     np.testing.assert_array_equal(read_tif(tmp_path / "one" / "size.tif")[0],
                                   read_tif(tmp_path / "tiled" / "size.tif")[0])
     assert one["size"] == tiled["size"]
@@ -351,7 +383,7 @@ def test_stereographic_grid_with_gradation_equals_the_one_process_build(tmp_path
     geoms, names = random_scene(rng, x0=20.0, y0=35.0, w=10.0, h=7.0, scale=1 / 150)
     write_coast(tmp_path / "coast.gpkg", geoms, names, crs="EPSG:4326")
     grid = {"crs": "stereographic", "lonlat_bounds": [20.0, 35.0, 30.0, 42.0],
-            "resolution": 10000.0, "finest": 10000.0}
+            "resolution": 10000.0, "finest": 2500.0}
     sets, fields = fields_for(names, rng, f_scale=60.0)
     cfg = load_config(write_config(tmp_path / "c.toml", grid, {"path": "coast.gpkg",
                                                               "id": "name"}, sets, fields,
@@ -360,3 +392,86 @@ def test_stereographic_grid_with_gradation_equals_the_one_process_build(tmp_path
     tiled = rf.build(cfg, tmp_path / "tiled", tiles=16, client=client, plot=False)
     assert tiled["tiles"]["count"] > 9
     assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    assert one["nesting"]["windows"]  # nested windows cut from a grid of unround corners
+
+
+def strait_scene(tmp_path, gradation=None, min_island_area=None):
+    """A strait 90 m wide (under a base cell of 100 m) running east across two tile seams
+    between the south coast and a peninsula with a bend, open sea north of it with an island
+    that is kept and an islet (80 m across, on a seam) too small for the size field."""
+    gap = 90.0
+    peninsula = shapely.Polygon([(-9000, 1000 + gap), (1200, 1000 + gap), (1700, 1000 + 1.4 * gap),
+                                 (2200, 1000 + gap), (4000, 1000 + gap), (4000, 1600),
+                                 (-9000, 1600)])
+    geoms = [shapely.box(-9000, -9000, 9000, 1000), peninsula,
+             shapely.Point(1000, 3500).buffer(250), shapely.Point(3200, 3030).buffer(40)]
+    names = ["south", "north", "island", "islet"]
+    write_coast(tmp_path / "coast.gpkg", geoms, names)
+    grid = {"crs": "EPSG:32634", "bounds": [0.0, 0.0, 6400.0, 4800.0], "resolution": 100.0,
+            "finest": 25.0}
+    fields = [{"name": "channel", "criterion": "strait", "port": "south", "starboard": "north",
+               "n": 6, "f_min": 0.0, "f_max": 600.0, "size_min": 0.0, "size_max": 600.0},
+              {"name": "coast", "criterion": "proximity", "f_min": 0.0, "f_max": 3000.0,
+               "size_min": 150.0, "size_max": 900.0}]
+    extra = "" if min_island_area is None else f"\n[mesh]\nmin_island_area = {min_island_area}\n"
+    return load_config(write_config(
+        tmp_path / "s.toml", grid, {"path": "coast.gpkg", "id": "name"},
+        {"south": {"ids": ["south"]}, "north": {"ids": ["north"]}}, fields,
+        size=None if gradation is None else {"gradation": gradation}, extra=extra))
+
+
+@pytest.mark.parametrize("gradation", [None, 0.3])
+def test_nested_tiled_build_equals_the_one_process_build_windows_across_seams_included(
+        tmp_path, client, session, gradation):
+    side = 16
+    cfg = strait_scene(tmp_path, gradation)
+    one = rf.build(cfg, tmp_path / "one", plot=False)
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=side, client=client, plot=False)
+    # every GeoTIFF, the nested windows' included (same names: same order), bit for bit
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    keys = ("level", "bounds", "resolution", "shape", "parent", "size", "criteria", "size_min")
+    assert [{k: w[k] for k in keys} for w in tiled["nesting"]["windows"]] == \
+        [{k: w[k] for k in keys} for w in one["nesting"]["windows"]]
+    # not vacuous: two levels, and a window across a seam
+    windows = one["nesting"]["windows"]
+    assert {w["level"] for w in windows} == {1, 2}
+    seams = np.arange(side, 64, side) * 100.0
+    assert any(((w["bounds"][0] < seams) & (seams < w["bounds"][2])).any() for w in windows)
+    # the islet is dropped, as in one process, and counted
+    assert one["islands"]["dropped_ids"] == tiled["islands"]["dropped_ids"] == ["islet"]
+    assert tiled["coastlines"]["skipped"] == one["coastlines"]["skipped"]
+    assert tiled["coastlines"]["kept"] == one["coastlines"]["kept"] == 3
+    assert tiled["tiles"]["rounds"] == 3  # two rounds to settle the islands, then the tiles
+    # size.pos: what gmsh reads at points all over and inside every window is the one-process
+    # nested field (composite of its levels) within the tolerance
+    grid = Grid.from_bounds([0.0, 0.0, 6400.0, 4800.0], 100.0, "EPSG:32634")
+    assert_pos_is_the_nested_field(tmp_path / "one", one, tmp_path / "tiled", grid)
+    assert tiled["pos"]["max_rel_error"] <= 0.01
+
+
+def test_islands_dropped_by_a_fixed_area_need_no_plan_round(tmp_path, client):
+    cfg = strait_scene(tmp_path, min_island_area=1e5)
+    cfg = replace(cfg, grid=replace(cfg.grid, finest=100.0))  # no nesting: one round
+    one = rf.build(cfg, tmp_path / "one", plot=False)
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=16, client=client, plot=False)
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    assert one["islands"]["dropped_ids"] == tiled["islands"]["dropped_ids"] == ["islet"]
+    assert tiled["tiles"]["rounds"] == 1
+
+
+def test_merge_boxes_of_tile_clusters_equals_refine_boxes_of_the_whole_flag():
+    from rasterfield.nesting import MARGIN, refine_boxes
+    from rasterfield.tiles import _clusters, merge_boxes
+
+    rng = np.random.default_rng(0)
+    grid = Grid(0.0, 1000.0, 1.0, (90, 130), "EPSG:32634")
+    for trial in range(30):
+        flag = np.zeros(grid.shape, bool)
+        for _ in range(rng.integers(1, 12)):  # blobs and lines, some across seams
+            r, c = rng.integers(0, grid.ny), rng.integers(0, grid.nx)
+            h, w = rng.integers(1, 30), rng.integers(1, 30)
+            flag[r:r + h, c:c + w] |= rng.uniform(size=flag[r:r + h, c:c + w].shape) < 0.3
+        side = int(rng.integers(5, 40))
+        clusters = [b for t in tile_boxes(grid, side) for b in _clusters(flag[grid.box.slices(t)], t)]
+        got = merge_boxes([b.grown(MARGIN) & grid.box for b in clusters])
+        assert got == refine_boxes(flag), trial
