@@ -475,3 +475,39 @@ def test_merge_boxes_of_tile_clusters_equals_refine_boxes_of_the_whole_flag():
         clusters = [b for t in tile_boxes(grid, side) for b in _clusters(flag[grid.box.slices(t)], t)]
         got = merge_boxes([b.grown(MARGIN) & grid.box for b in clusters])
         assert got == refine_boxes(flag), trial
+
+
+def test_cut_holes_keeps_the_field_outside_the_holes_and_nothing_inside():
+    from rasterfield.tiles import cut_holes
+
+    rng = np.random.default_rng(2)
+    # quadrangles of a 6 x 5 lattice of unit cells merged into blocks, random corner values
+    quads = [(0, 3, 0, 2), (3, 6, 0, 2), (0, 2, 2, 5), (2, 6, 2, 5)]
+    records = np.zeros((len(quads), 16))
+    for k, (x0, x1, y0, y1) in enumerate(quads):
+        records[k, [0, 3]], records[k, [1, 2]] = x0, x1
+        records[k, [4, 5]], records[k, [6, 7]] = y0, y1
+        records[k, 12:16] = rng.uniform(1, 5, 4)
+    holes = [(1.0, 1.0, 4.0, 3.0), (4.5, 3.5, 7.0, 6.0)]  # across quadrangle edges and beyond
+    cut = cut_holes(records, holes)
+
+    def field(recs, px, py):
+        """The value at each point from the quadrangles holding it (NaN where none does)."""
+        out = np.full(px.shape, np.nan)
+        for r in recs:
+            x0, x1, y0, y1 = r[0], r[1], r[4], r[6]
+            at = (px >= x0) & (px <= x1) & (py >= y0) & (py <= y1)
+            tx, ty = (px[at] - x0) / (x1 - x0), (py[at] - y0) / (y1 - y0)
+            out[at] = ((r[12] * (1 - tx) + r[13] * tx) * (1 - ty)
+                       + (r[15] * (1 - tx) + r[14] * tx) * ty)
+        return out
+
+    px, py = rng.uniform(0, 6, 4000), rng.uniform(0, 5, 4000)
+    inside = np.zeros(px.shape, bool)
+    for hx0, hy0, hx1, hy1 in holes:
+        inside |= (px > hx0) & (px < hx1) & (py > hy0) & (py < hy1)
+    np.testing.assert_allclose(field(cut, px[~inside], py[~inside]),
+                               field(records, px[~inside], py[~inside]), rtol=1e-12)
+    assert np.isnan(field(cut, px[inside], py[inside])).all()
+    area = ((cut[:, 1] - cut[:, 0]) * (cut[:, 6] - cut[:, 4])).sum()
+    assert area == pytest.approx(30.0 - 3 * 2 - 1.5 * 1.5, rel=1e-12)

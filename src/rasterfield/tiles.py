@@ -66,6 +66,7 @@ accuracy: every quadrangle still meets the tolerance.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -211,10 +212,11 @@ class WindowPlan:
 @dataclass
 class TileTask:
     """What a worker needs for one tile: the config, the tile, the box its base level is
-    computed on, the coastlines in reach (the client's, so the worker reads no coastline
-    file) and, for a plan round, the vertices of the candidate islands it reads; for the final
-    round, the first-level windows it computes and the bounds of those its size.pos leaves
-    out."""
+    computed on, the coastlines in reach (the client's, so the worker reads no coastline file)
+    and what to return: the outputs (``write``), the smallest sizes along the candidate
+    islands at ``vertices``, the under-resolved clusters and active blocks (``nest``); the
+    first-level windows it computes (``windows``, only those with ``windows_only``) and the
+    bounds of those its size.pos leaves out (``holes``)."""
 
     config: Config
     index: int
@@ -227,10 +229,12 @@ class TileTask:
     sample_step: int = 1
     plot_step: int = 0  # block of the size.png minimum, 0: no plot
     outputs: frozenset = frozenset(OUTPUTS)  # what the client writes: the rest is not sent
-    vertices: tuple | None = None  # plan: (x, y, candidate) of the island vertices read here
-    nest: bool = False  # plan: return the under-resolved clusters and the active blocks
-    windows: tuple = ()  # final: WindowPlan of every window this task computes
-    holes: tuple = ()  # final: bounds of the first-level windows that meet the tile
+    write: bool = True  # return the tile's outputs
+    vertices: tuple | None = None  # (x, y, candidate) of the island vertices read here
+    nest: bool = False  # return the under-resolved clusters and the active blocks
+    windows: tuple = ()  # WindowPlan of every window this task computes
+    windows_only: bool = False  # compute the windows alone, no base level
+    holes: tuple = ()  # bounds of the first-level windows that meet the tile
 
 
 def _where(task: TileTask, grid: Grid) -> str:
@@ -239,71 +243,130 @@ def _where(task: TileTask, grid: Grid) -> str:
             f" bounds {[round(b, 6) for b in grid.window(t).bounds]})")
 
 
-def _guarded(body, task: TileTask):
-    """``body(grid)`` with its input errors as TileError naming the tile; other exceptions get
-    the same words as a note."""
+def compute_tile(task: TileTask) -> dict:
+    """One tile of a tiled build (a dask task), from the config and the coastlines sent.
+
+    Returns a dict: with ``task.write``, the tile's arrays (float32, shape ``tile.shape``):
+    ``size`` (the final, graded size), ``land`` (bool, or None without coastlines),
+    ``fields`` (per field: name, criterion, size and the summary numbers), ``pos`` (the tile's
+    SQ records and their largest relative error), the median samples; ``windows`` (the nested
+    windows this tile owns, every level, with their sizes, width criteria and SQ records);
+    ``smallest`` (per candidate island read here: ``(candidates, sizes)``, the smallest
+    bilinear size at its vertices, on the base level graded on its own), ``clusters`` (boxes
+    of the whole grid's cells: the 8-connected clusters of the tile's under-resolved cells)
+    and ``active`` (per field, ``(row0, col0, blocks)``: where it is active, per
+    :data:`rasterfield.nesting.ACTIVE_BLOCK` block of the whole grid) when asked; the seconds
+    and peak memory it took.
+
+    Raises TileError, naming the tile's rows, columns and bounds, when the inputs are bad
+    (ConfigError, GridError, CoastlineError, ValueError, OSError); other exceptions get the
+    same words as a note.
+    """
     from rasterfield.coastlines import CoastlineError
 
+    t0 = time.perf_counter()
+    _reset_peak()
     grid = grid_of(task.config.grid)
     try:
-        return body(grid)
+        out = _windows_only(task, grid) if task.windows_only else _compute(task, grid)
     except (ConfigError, GridError, CoastlineError, ValueError, OSError) as exc:
         raise TileError(f"{_where(task, grid)}: {exc}") from exc
     except Exception as exc:
         exc.add_note(_where(task, grid))
         raise
+    if task.write and not task.windows_only:
+        out["sample"] = _sample(out["size"], task.tile, task)
+        out["plot"] = None
+        if task.plot_step:
+            from skimage.measure import block_reduce
+
+            out["plot"] = block_reduce(out["size"], (task.plot_step,) * 2, np.min,
+                                       cval=np.inf)
+    return {**out, "index": task.index, "tile": task.tile,
+            "seconds": time.perf_counter() - t0, "peak_bytes": _peak()}
 
 
-def plan_tile(task: TileTask) -> dict:
-    """The base level of one tile, for a plan round (a dask task; see the module docstring).
+def _compute(task: TileTask, grid: Grid) -> dict:
+    from rasterfield import nesting
+    from rasterfield.pipeline import level_size
+    from rasterfield.rasterize import land_mask
+    from rasterfield.sizefield import floor_of
 
-    Returns ``smallest`` (per candidate island read here: ``(candidates, sizes)``, the
-    smallest bilinear size at its vertices in the tile, base level graded on its own),
-    ``clusters`` (boxes of the whole grid's cells: the 8-connected clusters of the tile's
-    under-resolved cells) and ``active`` (per field, ``(row0, col0, blocks)``: where it is
-    active, per :data:`rasterfield.nesting.ACTIVE_BLOCK` block of the whole grid) when
-    ``task.nest``, and the seconds and peak memory it took.
+    config, tile, base = task.config, task.tile, task.base
+    inputs = prepare_tile(config, grid, base, task.coastlines, task.sets)
+    inner = base.slices(tile)
+    k = nesting.ACTIVE_BLOCK
+    fields, active, flag = [], {}, np.zeros(tile.shape, bool)
 
-    Raises TileError, naming the tile's rows, columns and bounds, when the inputs are bad.
-    """
-    t0 = time.perf_counter()
-    _reset_peak()
-
-    def body(grid):
-        from rasterfield.nesting import ACTIVE_BLOCK, under_resolved
-        from rasterfield.pipeline import level_size
-        from rasterfield.sizefield import floor_of
-
-        tile, config = task.tile, task.config
-        inputs = prepare_tile(config, grid, task.base, task.coastlines, task.sets)
-        inner = task.base.slices(tile)
-        k = ACTIVE_BLOCK
-        active, flag = {}, np.zeros(tile.shape, bool)
-
-        def sink(result):
-            if not task.nest:
-                return
-            rows, cols = np.nonzero(result.criterion[inner] < np.float32(result.config.f_max))
+    def sink(result):
+        f, s = result.criterion[inner], result.size[inner]
+        if task.write:
+            fields.append({"name": result.config.name,
+                           "criterion": f.copy() if layout.CRITERIA_DIR in task.outputs
+                           else None,
+                           "size": s.copy() if layout.FIELDS_DIR in task.outputs else None,
+                           "size_min": float(s.min()), "size_max": float(s.max()),
+                           "criterion_min": float(f.min()), "sample": _sample(s, tile, task),
+                           "work_cells": result.info["work_cells"]})
+        if task.nest:
+            rows, cols = np.nonzero(f < np.float32(result.config.f_max))
             blocks = np.zeros(((tile.row1 - 1) // k - tile.row0 // k + 1,
                                (tile.col1 - 1) // k - tile.col0 // k + 1), bool)
             blocks[(rows + tile.row0) // k - tile.row0 // k,
                    (cols + tile.col0) // k - tile.col0 // k] = True
             active[result.config.name] = (tile.row0 // k, tile.col0 // k, blocks)
-            flag[:] |= under_resolved(result, grid.resolution)[inner]
+            flag[:] |= nesting.under_resolved(result, grid.resolution)[inner]
 
-        judged = task.vertices is not None and len(task.vertices[0]) > 0
-        level = level_size(inputs, Timings(), floor_of(config, inputs.grid), sink=sink,
-                           grade=judged)
-        out = {"smallest": None, "clusters": [], "active": active}
-        if judged:
-            out["smallest"] = _smallest(level.size, task.base, grid, *task.vertices)
-        if task.nest:
-            out["clusters"] = _clusters(flag, tile)
+    # with windows, the gradation is applied across the levels once they are all known
+    level = level_size(inputs, Timings(), floor_of(config, inputs.grid), sink=sink,
+                       grade=not task.windows)
+    out = {"smallest": None, "clusters": _clusters(flag, tile) if task.nest else [],
+           "active": active, "windows": [], "cells": base.size,
+           "work_cells": sum(level.field_cells.values()) + level.work.all_cells}
+    if task.vertices is not None:  # judged on the base level graded on its own
+        out["smallest"] = _smallest(level.size, base, grid, *task.vertices)
+    if task.windows:
+        windows = _refine(task, grid)
+        if config.size.gradation:
+            shifted = [w if w.parent is not None else replace(w, box=Box(
+                w.box.row0 - base.row0, w.box.row1 - base.row0, w.box.col0 - base.col0,
+                w.box.col1 - base.col0)) for w in windows]
+            nesting.grade(level.size, inputs.grid, shifted, config.size.gradation)
+        out["windows"] = _owned(task, windows)
+    if not task.write:
         return out
+    land = None
+    if inputs.coastlines is not None:
+        land = land_mask(inputs.coastlines, inputs.grid)[inner]
+    pos = None
+    if layout.SIZE_POS in task.outputs:
+        from rasterfield.io.pos import tile_quads
 
-    out = _guarded(body, task)
-    return {**out, "index": task.index, "seconds": time.perf_counter() - t0,
-            "peak_bytes": _peak()}
+        ext = base.slices(_ext(grid, tile))
+        pos = tile_quads(level.size[ext], grid, tile, task.pos_tolerance, holes=task.holes)
+    return {**out, "size": level.size[inner].copy(), "land": land, "fields": fields,
+            "pos": pos}
+
+
+def _windows_only(task: TileTask, grid: Grid) -> dict:
+    """The windows a task owns, every level, without a base level (no gradation: the base
+    level is final without them)."""
+    windows = _refine(task, grid)
+    return {"windows": _owned(task, windows), "cells": 0,
+            "work_cells": sum(w.work_cells for w in windows)}
+
+
+def _refine(task: TileTask, grid: Grid) -> list:
+    """:func:`rasterfield.nesting.refine` from the first-level windows ``task.windows``, on the
+    whole grid's inputs (the same window grids, halos and numbers as in one process)."""
+    from rasterfield import nesting
+    from rasterfield.pipeline import level_size
+
+    config = task.config
+    whole = Inputs(config, grid, grid.padded(task.halo), task.halo, task.coastlines,
+                   task.sets, {})
+    return nesting.refine(whole, None, None, Timings(), nesting.finest_of(config, grid),
+                          level_size, first=[(w.box, list(w.only)) for w in task.windows])
 
 
 def _smallest(size: np.ndarray, box: Box, grid: Grid, x, y, candidate):
@@ -365,83 +428,6 @@ def merge_boxes(boxes) -> list[Box]:
         b = np.column_stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]])
     order = np.lexsort((b[:, 2], b[:, 0]))
     return [Box(*map(int, r)) for r in b[order]]
-
-
-def compute_tile(task: TileTask) -> dict:
-    """One tile of a tiled build (a dask task), from the config and the coastlines sent.
-
-    Returns a dict of the tile's arrays (float32, shape ``tile.shape``): ``size`` (the final,
-    graded size), ``land`` (bool, or None without coastlines), ``fields`` (per field: name,
-    criterion, size and the summary numbers), ``pos`` (the tile's SQ records and their
-    largest relative error), ``windows`` (the nested windows this tile owns, every level, with
-    their sizes, width criteria and SQ records), the median samples, the seconds and peak
-    memory it took.
-
-    Raises TileError, naming the tile's rows, columns and bounds, when the inputs are bad
-    (ConfigError, GridError, CoastlineError, ValueError, OSError); other exceptions get the
-    same words as a note.
-    """
-    t0 = time.perf_counter()
-    _reset_peak()
-    out = _guarded(lambda grid: _compute(task, grid), task)
-    plot = None
-    if task.plot_step:
-        from skimage.measure import block_reduce
-
-        plot = block_reduce(out["size"], (task.plot_step,) * 2, np.min, cval=np.inf)
-    return {**out, "index": task.index, "tile": task.tile, "plot": plot,
-            "sample": _sample(out["size"], task.tile, task),
-            "seconds": time.perf_counter() - t0, "peak_bytes": _peak()}
-
-
-def _compute(task: TileTask, grid: Grid) -> dict:
-    from rasterfield import nesting
-    from rasterfield.pipeline import level_size
-    from rasterfield.rasterize import land_mask
-    from rasterfield.sizefield import floor_of
-
-    config, tile, base = task.config, task.tile, task.base
-    inputs = prepare_tile(config, grid, base, task.coastlines, task.sets)
-    inner = base.slices(tile)
-    fields = []
-
-    def sink(result):
-        f, s = result.criterion[inner], result.size[inner]
-        fields.append({"name": result.config.name,
-                       "criterion": f.copy() if layout.CRITERIA_DIR in task.outputs else None,
-                       "size": s.copy() if layout.FIELDS_DIR in task.outputs else None,
-                       "size_min": float(s.min()), "size_max": float(s.max()),
-                       "criterion_min": float(f.min()), "sample": _sample(s, tile, task),
-                       "work_cells": result.info["work_cells"]})
-
-    # with windows, the gradation is applied across the levels once they are all known
-    level = level_size(inputs, Timings(), floor_of(config, inputs.grid), sink=sink,
-                       grade=not task.windows)
-    work_cells = sum(level.field_cells.values()) + level.work.all_cells
-    windows = []
-    if task.windows:
-        # the windows of the whole grid (not of the tile's grid): the same cells and numbers
-        whole = Inputs(config, grid, grid.padded(task.halo), task.halo, task.coastlines,
-                       task.sets, {})
-        windows = nesting.refine(whole, None, None, Timings(), nesting.finest_of(config, grid),
-                                 level_size, first=[(w.box, list(w.only))
-                                                    for w in task.windows])
-        if config.size.gradation:
-            shifted = [w if w.parent is not None else replace(w, box=Box(
-                w.box.row0 - base.row0, w.box.row1 - base.row0, w.box.col0 - base.col0,
-                w.box.col1 - base.col0)) for w in windows]
-            nesting.grade(level.size, inputs.grid, shifted, config.size.gradation)
-    land = None
-    if inputs.coastlines is not None:
-        land = land_mask(inputs.coastlines, inputs.grid)[inner]
-    pos = None
-    if layout.SIZE_POS in task.outputs:
-        from rasterfield.io.pos import tile_quads
-
-        ext = base.slices(_ext(grid, tile))
-        pos = tile_quads(level.size[ext], grid, tile, task.pos_tolerance, holes=task.holes)
-    return {"size": level.size[inner].copy(), "land": land, "fields": fields, "pos": pos,
-            "windows": _owned(task, windows), "cells": base.size, "work_cells": work_cells}
 
 
 def _owned(task: TileTask, windows: list) -> list[dict]:
@@ -577,7 +563,6 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         coast, sets, skipped, halo = read_inputs(config, grid)  # fail early, before a cluster
     g_halo = gradation_halo(config, grid) + stencil_halo(config, grid)
     nest = nesting.nests(config, grid)
-    sample_step = max(1, math.ceil(math.sqrt(grid.size / _SAMPLE_CELLS)))
     plot_step = max(1, math.ceil(max(grid.shape) / 1500)) if plot else 0
     plot_note = None
     if plot and tiles % plot_step:
@@ -585,6 +570,13 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
                      f"{plot_step}-cell blocks it shows")
         log.warning("%s", plot_note)
         plot, plot_step = False, 0
+    # with nesting and gradation the base level takes in the windows: it is written only once
+    # they are known; otherwise the rounds that settle the islands write it
+    across_levels = nest and bool(config.size.gradation)
+    writer = _Writer(folder, config, grid, outputs, coast is not None, plot_step,
+                     spill_pos=nest and not across_levels)
+    common = {"pos_tolerance": pos_tolerance, "outputs": outputs, "plot_step": plot_step,
+              "sample_step": max(1, math.ceil(math.sqrt(grid.size / _SAMPLE_CELLS)))}
     with ExitStack() as stack:
         if client is None:
             with timings.stage("start cluster"):
@@ -596,33 +588,30 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         n_workers = len(info.get("workers", {}))
         if "dashboard" in info.get("services", {}):
             log.info("dask dashboard: %s", client.dashboard_link)
-        run = _Rounds(client, config, grid, boxes, halo, g_halo)
-        with timings.stage("plan rounds: islands, nesting"):
-            coast, sets, islands, plan = _settle(run, coast, sets, nest)
+        run = _Rounds(client, config, grid, tiles, boxes, halo, g_halo, common)
+        stage = "tiles" if not (nest or _judged(config)) else "tiles: islands, nesting plan"
+        with timings.stage(stage):
+            coast, sets, islands, plan = _settle(run, coast, sets, nest,
+                                                 None if across_levels else writer)
         if islands["dropped"]:
             skipped = {**skipped, ISLANDS_DROPPED: islands["dropped"]}
-        first = _first_level(config, grid, boxes, plan) if nest else []
-        tasks = [_final_task(config, grid, i, b, halo, g_halo, coast, sets, first,
-                             pos_tolerance=pos_tolerance, sample_step=sample_step,
-                             plot_step=plot_step, outputs=outputs)
-                 for i, b in enumerate(boxes)]
-        land = coast is not None
-        stats = _Stats(config, grid, plot_step)
+        first = _first_level(config, grid, tiles, plan) if nest else []
         windows = _Windows(folder, outputs)
-        with ExitStack() as files:
-            with timings.stage("open outputs"):
-                out = _open_outputs(files, folder, config, grid, outputs, land)
-
-            def write(r):
-                _write_tile(out, r)
-                windows.write(r["windows"], out.get("pos"))
-                stats.add(r)
-
-            with timings.stage("tiles"):
-                run.map(compute_tile, tasks, "tiles", write)
-            with timings.stage("overviews, close outputs"):
-                files.close()
+        if across_levels:
+            with timings.stage("tiles with their windows"):
+                tasks = [_final_task(config, grid, i, b, halo, g_halo, coast, sets, first,
+                                     **common) for i, b in enumerate(boxes)]
+                with writer.round():
+                    run.map(tasks, "tiles with their windows",
+                            lambda r: (writer.tile(r), windows.write(r["windows"],
+                                                                     writer.pos)))
+        elif nest:
+            with timings.stage("windows"), writer.nested_pos(first) as pos:
+                tasks = _window_tasks(config, grid, halo, coast, sets, first, **common)
+                if tasks:
+                    run.map(tasks, "windows", lambda r: windows.write(r["windows"], pos))
         window_files, window_report = windows.finish(nesting.finest_of(config, grid))
+    stats = writer.stats
     if plot:
         from rasterfield.plot import plot_size, size_range_km
 
@@ -650,17 +639,17 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
                        "skipped": skipped,
                        "sets": {k: int(v.size) for k, v in sets.items()}},
         "nesting": window_report,
-        "pos": ({"cells": out["pos"].count, "grid_cells": grid.size,
-                 "max_rel_error": out["pos"].max_rel_error,
+        "pos": ({"cells": writer.pos_count, "grid_cells": grid.size,
+                 "max_rel_error": writer.pos_error,
                  "bytes": (folder / layout.SIZE_POS).stat().st_size,
                  "tolerance": pos_tolerance,
                  "quadtrees": "one per tile and one per window, none crossing a seam"}
-                if "pos" in out else None),
+                if layout.SIZE_POS in outputs else None),
         "tiles": {"side": int(tiles), "count": len(boxes), "halo_cells": g_halo,
                   "rounds": run.rounds, "computed_cells": stats.computed_cells,
                   "seconds": _largest_median(stats.seconds),
                   "peak_memory_bytes": _largest_median(stats.peaks),
-                  "plan_rounds": run.plan_stats()},
+                  "every_round": run.summary()},
         "workers": n_workers,
         "outputs": sorted(outputs),
         "left_out": [n for n in (plot_note,) if n],
@@ -682,39 +671,43 @@ ISLANDS_DROPPED = "island too small for the mesh ([mesh] min_island_area)"
 
 
 class _Rounds:
-    """Rounds of tile tasks on one client: each a map over the tiles, results handled on the
-    client as they come, failures cancelling the rest."""
+    """Rounds of tile tasks on one client: each a map of :func:`compute_tile`, the results
+    handled on the client as they come, a failure cancelling the rest."""
 
-    def __init__(self, client, config, grid, boxes, halo, g_halo):
-        self.client, self.config, self.grid, self.boxes = client, config, grid, boxes
-        self.halo, self.g_halo = halo, g_halo
+    def __init__(self, client, config, grid, side, boxes, halo, g_halo, common):
+        self.client, self.config, self.grid, self.side = client, config, grid, side
+        self.boxes, self.halo, self.g_halo, self.common = boxes, halo, g_halo, common
         self.rounds = 0
-        self._plan_seconds, self._plan_peaks = [], []
+        self.every = []
 
-    def map(self, fn, tasks, what, handle) -> None:
+    def map(self, tasks, what, handle) -> None:
         from distributed import as_completed
 
         from rasterfield.progress import progress
 
         self.rounds += 1
         run = uuid.uuid4().hex[:12]  # keys of their own: no result of another build
-        futures = self.client.map(fn, tasks, pure=False,
-                                  key=[f"rasterfield-tile-{i}-{run}" for i in range(len(tasks))])
-        with progress(len(tasks), what, unit="tiles") as bar:
+        futures = self.client.map(compute_tile, tasks, pure=False,
+                                  key=[f"rasterfield-tile-{t.index}-{run}" for t in tasks])
+        seconds = []
+        with progress(len(tasks), f"round {self.rounds}: {what}", unit="tiles") as bar:
             try:
                 for future in as_completed(futures):
                     r = future.result()
                     future.release()
                     handle(r)
+                    seconds.append(r["seconds"])
                     bar.update(1)
             except BaseException:
                 self.client.cancel(futures)
                 raise
+        self.every.append({"what": what, "tasks": len(tasks),
+                           "seconds": _largest_median(seconds)})
 
-    def plan(self, coast, sets, vertices, nest: bool, candidates: int = 0) -> "_Plan":
-        """One plan round (:func:`plan_tile`): the base level of every tile with the
-        coastlines ``coast``; ``vertices`` (:func:`_vertices`, or None) the island vertices the
-        tiles read, of ``candidates`` islands."""
+    def base(self, coast, sets, vertices, nest: bool, candidates: int, writer) -> "_Plan":
+        """A round of every tile's base level with the coastlines ``coast``: written by
+        ``writer`` (None: not returned), the island vertices ``vertices`` (:func:`_vertices`,
+        or None) of ``candidates`` islands read, and with ``nest`` the nesting planned."""
         from rasterfield.nesting import ACTIVE_BLOCK as k
 
         grid = self.grid
@@ -729,27 +722,29 @@ class _Rounds:
             if vertices is not None:
                 mine = vertices[2] == i
                 v = (vertices[0][mine], vertices[1][mine], vertices[3][mine])
-            tasks.append(TileTask(self.config, i, b, base, c, s, self.halo, vertices=v,
-                                  nest=nest))
+            tasks.append(TileTask(self.config, i, b, base, c, s, self.halo, **self.common,
+                                  write=writer is not None, vertices=v, nest=nest))
 
         def handle(r):
             plan.add(r)
-            self._plan_seconds.append(r["seconds"])
-            self._plan_peaks.append(r["peak_bytes"])
+            if writer is not None:
+                writer.tile(r)
 
-        self.map(plan_tile, tasks, f"plan round {self.rounds + 1}", handle)
+        what = "tiles" + (" (and the islands they judge)" if vertices is not None else "")
+        if writer is None:
+            self.map(tasks, what, handle)
+        else:
+            with writer.round():
+                self.map(tasks, what, handle)
         return plan
 
-    def plan_stats(self) -> dict | None:
-        if not self._plan_seconds:
-            return None
-        return {"seconds": _largest_median(self._plan_seconds),
-                "peak_memory_bytes": _largest_median(self._plan_peaks)}
+    def summary(self) -> list:
+        return self.every
 
 
 @dataclass
 class _Plan:
-    """What a plan round found: the smallest size along each candidate island, the
+    """What a round of base levels found: the smallest size along each candidate island, the
     under-resolved clusters (boxes) and where each field is active (blocks of the grid)."""
 
     smallest: np.ndarray
@@ -773,37 +768,43 @@ def _sent(coast, sets, grid: Grid, box: Box, halo: int):
     return c, s
 
 
-def _settle(run: _Rounds, coast, sets: dict, nest: bool):
-    """Drop the islands too small for the size field as
-    :func:`rasterfield.pipeline.settled_size_grid` does, by plan rounds (module docstring).
+def _judged(config: Config) -> bool:
+    """Whether islands are judged by the sizes (no ``[mesh] min_island_area``)."""
+    return config.mesh.min_island_area is None
 
-    Returns the coastlines and sets without them, the ``islands`` report and the last plan
-    round (None when there was none and the build does not nest).
+
+def _settle(run: _Rounds, coast, sets: dict, nest: bool, writer):
+    """Rounds of the base level (written by ``writer``, None: not returned) until the islands
+    too small for the size field are dropped, as :func:`rasterfield.pipeline.settled_size_grid`
+    drops them (module docstring). A threshold of ``[mesh] min_island_area`` needs no sizes:
+    those islands are dropped before the first round.
+
+    Returns the coastlines and sets without them, the ``islands`` report and the last round's
+    :class:`_Plan`.
     """
     from rasterfield.pipeline import ISLAND_PASSES
 
     config, grid = run.config, run.grid
     bounds = config.mesh.bounds or grid.bounds
-    min_area = config.mesh.min_island_area
-    dropped, passes, plan = [], 0, None
+    dropped, passes = [], 0
     while True:
         passes += 1
         cand, area = _candidates(coast, sets, bounds)
-        if min_area is not None or not cand.size:
-            threshold, plan = (np.float64(min_area) if min_area is not None else 0.0), None
+        if _judged(config) and cand.size:
+            plan = run.base(coast, sets, _vertices(coast, cand, grid, run.side), nest,
+                            cand.size, writer)
+            small = cand[area < _island_factor() * plan.smallest ** 2]
         else:
-            plan = run.plan(coast, sets, _vertices(coast, cand, grid, run.boxes), nest,
-                            cand.size)
-            threshold = _island_factor() * plan.smallest ** 2
-        small = cand[area < threshold]
+            plan = None
+            small = cand[area < (config.mesh.min_island_area or 0.0)]
         if not small.size or passes == ISLAND_PASSES:
             break
         dropped += [coast.ids[k] for k in small]
         log.info("%d island(s) too small for the size field are dropped; computing the size "
                  "grid again without them", small.size)
         coast, sets = _without(coast, sets, small)
-    if nest and plan is None:
-        plan = run.plan(coast, sets, None, nest)
+    if plan is None:
+        plan = run.base(coast, sets, None, nest, 0, writer)
     return coast, sets, {"dropped": len(dropped), "dropped_ids": dropped, "passes": passes,
                          "settled": not small.size,
                          "still_too_small": [coast.ids[k] for k in small]}, plan
@@ -826,7 +827,12 @@ def _candidates(coast, sets: dict, bounds):
     return cand[keep], area[keep]
 
 
-def _vertices(coast, cand: np.ndarray, grid: Grid, boxes: list[Box]):
+def _tile_of(grid: Grid, side: int, row, col):
+    """The index (:func:`tile_boxes`) of the tile holding cell (``row``, ``col``)."""
+    return (row // side) * -(-grid.nx // side) + col // side
+
+
+def _vertices(coast, cand: np.ndarray, grid: Grid, side: int):
     """The vertices of the candidate islands' coastlines, each with the tile that reads it (the
     one holding the north-west cell of its bilinear stencil, clamped to the grid):
     ``(x, y, tile, candidate)``, ``candidate`` an index into ``cand``."""
@@ -836,9 +842,7 @@ def _vertices(coast, cand: np.ndarray, grid: Grid, boxes: list[Box]):
     row, col = grid.rowcol(xy[:, 0], xy[:, 1])
     r = np.clip(np.floor(row), 0, grid.ny - 1).astype(np.int64)
     c = np.clip(np.floor(col), 0, grid.nx - 1).astype(np.int64)
-    side = boxes[0].shape[0]
-    per_row = -(-grid.nx // side)
-    return xy[:, 0], xy[:, 1], (r // side) * per_row + c // side, where
+    return xy[:, 0], xy[:, 1], _tile_of(grid, side, r, c), where
 
 
 def _without(coast, sets: dict, drop: np.ndarray):
@@ -849,53 +853,172 @@ def _without(coast, sets: dict, drop: np.ndarray):
     return coast.subset(keep), {name: new_pos[pos] for name, pos in sets.items()}
 
 
-def _first_level(config: Config, grid: Grid, boxes: list[Box], plan: _Plan) -> list[WindowPlan]:
+def _first_level(config: Config, grid: Grid, side: int, plan: _Plan) -> list[WindowPlan]:
     """The first level's windows of the whole grid (:func:`rasterfield.nesting.refine`'s),
-    from a plan round's clusters and active blocks, each owned by the tile holding its
-    north-west cell."""
+    from a round's clusters and active blocks, each owned by the tile holding its north-west
+    cell."""
     from rasterfield.nesting import ACTIVE_BLOCK as k
     from rasterfield.nesting import MARGIN
 
     merged = merge_boxes([b.grown(MARGIN) & grid.box for b in plan.clusters])
-    side = boxes[0].shape[0]
-    per_row = -(-grid.nx // side)
     out = []
     for i, b in enumerate(merged):
         only = tuple(fc.name for fc in config.fields if plan.active[fc.name][
             b.row0 // k:-(-b.row1 // k), b.col0 // k:-(-b.col1 // k)].any())
-        out.append(WindowPlan(i, b, only, (b.row0 // side) * per_row + b.col0 // side))
+        out.append(WindowPlan(i, b, only, int(_tile_of(grid, side, b.row0, b.col0))))
     return out
 
 
-def _final_task(config, grid, index, tile, halo, g_halo, coast, sets, first, **kwargs):
-    """The task of a tile in the last round: its base level's box (with gradation, grown by
-    the halo around the tile and the windows it owns, and holding every window within that
-    halo, whose minima it takes in), the windows it computes and the coastlines they reach."""
+def _final_task(config, grid, index, tile, halo, g_halo, coast, sets, first, **common):
+    """The task of a tile when its base level takes in the windows (nesting with gradation):
+    its base level on the tile and the windows it owns, grown by the gradation halo and
+    holding every window within it, whose minima it takes in; the windows it computes and
+    the coastlines they reach."""
     ext = _ext(grid, tile)
     owned = [w for w in first if w.owner == index]
-    if config.size.gradation and first:
-        zone = ext
-        for w in owned:
-            zone = zone | w.box.grown(1)
-        zone = zone & grid.box
-        near = zone.grown(g_halo)
-        needed = [w for w in first if not (w.box & near).empty]
-        base = near & grid.box
-        for w in needed:
-            base = base | w.box
-    else:
-        needed = owned
-        base = (tile.grown(g_halo) | ext) & grid.box
-    reach = base
+    zone = ext
+    for w in owned:
+        zone = zone | w.box.grown(1)
+    near = (zone & grid.box).grown(g_halo)
+    needed = [w for w in first if not (w.box & near).empty]
+    base = near & grid.box
     for w in needed:
-        reach = reach | w.box
-    c, s = _sent(coast, sets, grid, reach, halo)
+        base = base | w.box
+    c, s = _sent(coast, sets, grid, base, halo)
     holes = tuple(grid.window(w.box).bounds for w in first if not (w.box & ext).empty)
     return TileTask(config, index, tile, base, c, s, halo, windows=tuple(needed), holes=holes,
-                    **kwargs)
+                    **common)
+
+
+def _window_tasks(config, grid, halo, coast, sets, first, **common) -> list[TileTask]:
+    """One task per tile owning windows, computing them alone (no gradation: the base level,
+    already written, does not take them in), with the coastlines in reach of them."""
+    owners = sorted({w.owner for w in first})
+    tasks = []
+    for owner in owners:
+        mine = tuple(w for w in first if w.owner == owner)
+        reach = mine[0].box
+        for w in mine[1:]:
+            reach = reach | w.box
+        c, s = _sent(coast, sets, grid, reach, halo)
+        tasks.append(TileTask(config, owner, reach, reach, c, s, halo, **common, write=False,
+                              windows=mine, windows_only=True))
+    return tasks
+
+
+class _Writer:
+    """The output streams of the base level, opened afresh by every round that writes it (a
+    round whose islands are then dropped is overwritten by the next), and the statistics of
+    the last such round. With ``spill_pos`` the tiles' size.pos records wait in a file until
+    the windows are known (:meth:`nested_pos` cuts them out)."""
+
+    def __init__(self, folder, config, grid, outputs, land, plot_step, spill_pos):
+        self.folder, self.config, self.grid, self.outputs = folder, config, grid, outputs
+        self.land, self.plot_step, self.spill_pos = land, plot_step, spill_pos
+        self.out, self.pos, self.stats = {}, None, None
+        self.pos_count, self.pos_error = 0, 0.0
+        self._spill = folder / ".tiles-size-pos-records.tmp"
+        self._spilled = None
+
+    @contextlib.contextmanager
+    def round(self):
+        self.stats = _Stats(self.config, self.grid, self.plot_step)
+        outputs = self.outputs - {layout.SIZE_POS} if self.spill_pos else self.outputs
+        with ExitStack() as files:
+            self.out = _open_outputs(files, self.folder, self.config, self.grid, outputs,
+                                     self.land)
+            self.pos = self.out.get("pos")
+            if self.spill_pos and layout.SIZE_POS in self.outputs:
+                self._spilled = files.enter_context(open(self._spill, "wb"))
+                self.pos_error = 0.0
+            yield self
+        if self.pos is not None:
+            self.pos_count, self.pos_error = self.pos.count, self.pos.max_rel_error
+        self.pos = None
+
+    def tile(self, r: dict) -> None:
+        _write_tile(self.out, r)
+        if self._spilled is not None and not self._spilled.closed:
+            records, error = r["pos"]
+            np.ascontiguousarray(records, "<f8").tofile(self._spilled)
+            self.pos_error = max(self.pos_error, float(error))
+        self.stats.add(r)
+
+    @contextlib.contextmanager
+    def nested_pos(self, first: list):
+        """The size.pos stream with the spilled records of the base level written into it, the
+        first level's windows (``first``) cut out of them (:func:`cut_holes`); yields it for
+        the windows' own records (None without size.pos)."""
+        if layout.SIZE_POS not in self.outputs:
+            yield None
+            return
+        from rasterfield.io.pos import pos_stream
+
+        holes = [self.grid.window(w.box).bounds for w in first]
+        error = self.pos_error
+        try:
+            with pos_stream(self.folder / layout.SIZE_POS) as pos:
+                chunk = 1 << 18
+                with open(self._spill, "rb") as f:
+                    while True:
+                        records = np.fromfile(f, "<f8", chunk * 16).reshape(-1, 16)
+                        if not len(records):
+                            break
+                        pos.write(cut_holes(records, holes), error)
+                yield pos
+            self.pos_count, self.pos_error = pos.count, pos.max_rel_error
+        finally:
+            self._spill.unlink(missing_ok=True)
+
+
+def cut_holes(records: np.ndarray, holes) -> np.ndarray:
+    """SQ records (:func:`rasterfield.io.pos.tile_quads`'s) with the parts inside ``holes``
+    (bounds ``(xmin, ymin, xmax, ymax)``) taken out: a quadrangle that meets a hole is cut at
+    the hole edges that cross it, and the parts outside every hole are kept with the
+    quadrangle's own bilinear values at their corners: the same field, so within the same
+    tolerance (the one-process writer cuts such quadrangles into exact lattice cells
+    instead, :func:`rasterfield.io.pos.write_nested_pos`)."""
+    if not len(holes) or not len(records):
+        return records
+    h = np.asarray(holes, float).reshape(-1, 4)
+    x0, x1, y0, y1 = records[:, 0], records[:, 1], records[:, 4], records[:, 6]
+    hit = np.zeros(len(records), bool)
+    for hx0, hy0, hx1, hy1 in h:
+        hit |= (x0 < hx1) & (x1 > hx0) & (y0 < hy1) & (y1 > hy0)
+    out = [records[~hit]]
+    for rec in records[hit]:
+        qx0, qx1, qy0, qy1 = rec[0], rec[1], rec[4], rec[6]
+        sw, se, ne, nw = rec[12:16]
+        xs = np.unique(np.concatenate([[qx0, qx1], h[:, [0, 2]].ravel()]))
+        ys = np.unique(np.concatenate([[qy0, qy1], h[:, [1, 3]].ravel()]))
+        xs, ys = xs[(xs >= qx0) & (xs <= qx1)], ys[(ys >= qy0) & (ys <= qy1)]
+        ax0, ay0 = np.meshgrid(xs[:-1], ys[:-1])
+        ax1, ay1 = np.meshgrid(xs[1:], ys[1:])
+        cx, cy = (ax0 + ax1) / 2, (ay0 + ay1) / 2
+        keep = np.ones(cx.shape, bool)
+        for hx0, hy0, hx1, hy1 in h:
+            keep &= ~((cx > hx0) & (cx < hx1) & (cy > hy0) & (cy < hy1))
+        if not keep.any():
+            continue
+        px0, px1, py0, py1 = ax0[keep], ax1[keep], ay0[keep], ay1[keep]
+
+        def value(px, py):
+            tx, ty = (px - qx0) / (qx1 - qx0), (py - qy0) / (qy1 - qy0)
+            return (sw * (1 - tx) + se * tx) * (1 - ty) + (nw * (1 - tx) + ne * tx) * ty
+
+        part = np.zeros((px0.size, 16), "<f8")
+        part[:, 0] = part[:, 3] = px0
+        part[:, 1] = part[:, 2] = px1
+        part[:, 4] = part[:, 5] = py0
+        part[:, 6] = part[:, 7] = py1
+        part[:, 12], part[:, 13] = value(px0, py0), value(px1, py0)
+        part[:, 14], part[:, 15] = value(px1, py1), value(px0, py1)
+        out.append(part)
+    return np.concatenate(out)
 
 
 class _Windows:
+
     """The nested windows as the tiles return them: written under names of their own, then,
     once all are in, renamed to the one-process build's (:func:`rasterfield.layout.window_tif`,
     in the order :func:`rasterfield.nesting.refine` lists them: level by level, each parent's
