@@ -2,7 +2,9 @@
 LocalCluster of 2 worker processes, against a one-process build at 10000^2 in the same run.
 
 The scene is bench_build's (two wavy coasts across a strait, a group of islands; proximity +
-strait + group), with the islands at the same density on both grids. Reported: wall time,
+strait + group), with the islands at the same density on both grids; both builds nest (the
+default ``[grid] finest``) and settle small islands, the tiled one in rounds of tile tasks
+(printed: each round's tasks and per-task seconds). Reported: wall time,
 cells per second, peak memory of the client and of each worker (the largest and median tile,
 and each worker process's peak), and the tiles. The tiled build writes only ``--outputs``
 (default size.tif: at 30000^2 size.structured alone is 7.2 GB); the one-process build writes
@@ -155,6 +157,13 @@ def main():
           f"{t['peak_memory_bytes']['largest'] / 2**30:.2f} GiB largest; work cells "
           f"{big['work_cells'] / big['cells']:.2f}x (tiled) vs "
           f"{one['work_cells'] / one['cells']:.2f}x (one process)")
+    print("tiled rounds: " + "; ".join(
+        f"{r['what']}: {r['tasks']} tasks, {r['seconds']['median']:.1f} s median, "
+        f"{r['seconds']['largest']:.1f} s largest" for r in t["every_round"]))
+    for name, rep in (("tiled", big), ("one-process", one)):
+        isl, nest = rep["islands"], rep["nesting"]
+        print(f"{name}: {isl['dropped']} islands dropped in {isl['passes']} passes; "
+              f"{nest['levels']} nested levels, {len(nest['windows'])} windows")
     print("tiled stages (s): " + ", ".join(f"{k} {v:.1f}" for k, v in big["timings_s"].items()))
     print("one-process stages (s): " + ", ".join(f"{k} {v:.1f}"
                                                   for k, v in one["timings_s"].items()))

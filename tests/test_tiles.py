@@ -32,6 +32,8 @@ from conftest import write_coast, write_config
 from test_pos import max_rel_error_of_quads, quads_read_by_gmsh
 from test_windows import GRID, RES, fields_for, random_scene
 
+F_MAX_FJORD = 600.0  # test_clip.F_MAX
+
 # the random scenes nest two levels (tiled builds plan the windows on the whole grid); FLAT
 # turns nesting off, for the checks of size.pos against the base grid alone
 FLAT = {**GRID, "finest": RES}
@@ -511,3 +513,19 @@ def test_cut_holes_keeps_the_field_outside_the_holes_and_nothing_inside():
     assert np.isnan(field(cut, px[inside], py[inside])).all()
     area = ((cut[:, 1] - cut[:, 0]) * (cut[:, 6] - cut[:, 4])).sum()
     assert area == pytest.approx(30.0 - 3 * 2 - 1.5 * 1.5, rel=1e-12)
+
+
+@pytest.mark.parametrize("finest", [50.0, 25.0])
+def test_clipped_sets_of_one_polygon_give_the_one_process_build(tmp_path, client, finest):
+    # the fjord of test_clip: one polygon, its two shores clipped out of it; tiles cut the
+    # fjord, and some hold no part of one clip or of either
+    from test_clip import fjord_config
+
+    cfg = load_config(fjord_config(tmp_path))
+    cfg = replace(cfg, grid=replace(cfg.grid, finest=finest))
+    one = rf.build(cfg, tmp_path / "one", plot=False)
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=24, client=client, plot=False)
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    assert bool(one["nesting"]["windows"]) == (finest < 50.0)
+    fjord, _ = read_tif(tmp_path / "tiled" / "criteria" / "fjord.tif")
+    assert (fjord < F_MAX_FJORD).sum() > 100  # the clipped strait field acts

@@ -173,7 +173,8 @@ def read_config_coastlines(config: Config, grid: Grid, work: Grid) -> Coastlines
     return read_coastlines(c.path, grid.crs, id_field=c.id, crs=c.crs, layer=c.layer)
 
 
-def clip_sets(config: Config, coast: Coastlines, sets: dict, crs) -> Pieces | None:
+def clip_sets(config: Config, coast: Coastlines, sets: dict, crs,
+              some_only: bool = False) -> Pieces | None:
     """Cut the coastlines of every set with a ``clip`` to the parts inside it (None when no set
     has one).
 
@@ -181,6 +182,10 @@ def clip_sets(config: Config, coast: Coastlines, sets: dict, crs) -> Pieces | No
     read the set: where the nearest coastline is the rest, the cut-off gives f_max. Eq. 11 is
     checked on the pieces: two sets of one field that share a coastline must not share a
     stretch of it (their pieces may meet at a point).
+
+    ``some_only``: ``coast`` holds only some of the coastlines (those in reach of a tile, see
+    :mod:`rasterfield.tiles`): a clip that holds no part of them is no error; the set then has
+    no piece.
 
     Raises ConfigError naming the set when its clip holds no part of its coastlines, when a
     polygon file holds no polygon, or when two sets of a field overlap along a coastline.
@@ -204,7 +209,7 @@ def clip_sets(config: Config, coast: Coastlines, sets: dict, crs) -> Pieces | No
                 lines.append(piece)
                 ids.append(f"{coast.ids[m]} [clip {name}]")
                 origin.append(int(m))
-        if not pos:
+        if not pos and not some_only:
             raise ConfigError(f"{config.path}: [sets.{name}]: clip holds no part of the set's "
                               f"{len(sets[name])} coastline(s)")
         members[name] = np.array(pos, np.int64)

@@ -23,9 +23,9 @@ all fields (the final size is the minimum of the fields, each at most its ``size
 the largest scale factor on a stereographic grid; ``s_floor`` the floor of the finest level
 when the build nests (a window's minima are pushed into the base level before it is graded).
 
-**Rounds.** A build is one round of tile tasks (:func:`compute_tile`) when it neither nests nor
-settles islands by their sizes. Otherwise *plan* rounds come first (:func:`plan_tile`, the base
-level of each tile only, returning a few numbers per tile, not its arrays):
+**Rounds.** A round is a map of :func:`compute_tile` over the tiles; each task computes its
+tile's base level and returns, as asked, its outputs, the smallest sizes along the candidate
+islands it reads, and its clusters of under-resolved cells with where each field is active.
 
 - **Small islands** are settled as the one-process build settles them
   (:func:`rasterfield.pipeline.settled_size_grid`): which coastlines are candidates (land
@@ -36,32 +36,38 @@ level of each tile only, returning a few numbers per tile, not its arrays):
   cell of its bilinear stencil, with the whole grid's arithmetic, so the client's minimum over
   the tiles is the one-process value, bit for bit. The client drops the islands too small and
   runs another round, until none is dropped or after :data:`rasterfield.pipeline.ISLAND_PASSES`
-  rounds, as the one-process build does; with ``[mesh] min_island_area`` the threshold is no
-  size and the client drops them without a round. The dropped count is in build.json
-  (``islands``), and the coastlines' ``skipped``.
+  rounds, as the one-process build does. Each round writes the outputs (a round followed by
+  another is overwritten by it, as the one-process build rewrites its fields every pass), so
+  a build whose islands settle at once costs one round. With ``[mesh] min_island_area`` the
+  threshold needs no size: the client drops those islands before the first round. The dropped
+  count is in build.json (``islands``) and under the coastlines' ``skipped``.
 - **Nesting** (:mod:`rasterfield.nesting`) is planned on the whole grid, not per tile: the
-  last plan round returns each tile's clusters of under-resolved cells (as boxes) and where
-  each field is active (the 8 x 8 blocks of the whole grid), the client merges the clusters
-  across seams into the first level's windows exactly as :func:`rasterfield.nesting.refine_boxes`
-  does on the whole grid (:func:`merge_boxes`), and each window is computed, with all its finer
-  levels, by the one tile holding its north-west cell. Why not clip windows to the tiles: a
-  cluster cut at a seam gives two smaller boxes, which cover less than the one-process window
-  and leave other fields out of it, so the fine sizes would differ; a window planned on the
-  whole grid is the one-process window, so its sizes (computed with its own exact,
-  source-bounded halo, :func:`rasterfield.inputs.nested_inputs`) are the same. With gradation,
-  every tile also computes the windows within its gradation halo (their 2 x 2 minima go into
-  its base level before it is graded, :func:`rasterfield.nesting.grade`), and a tile that owns
-  a window computes its base level over the window too (the window is capped by its graded
-  parent): a window as long as the grid makes its tile's base level as long as the grid.
-
-A plan round costs about one base level per round: a build that nests or settles islands
-computes its base level once more than the one-process build does.
+  last round's clusters (boxes) are merged across the seams into the first level's windows
+  exactly as :func:`rasterfield.nesting.refine_boxes` makes them on the whole grid
+  (:func:`merge_boxes`), each with the fields active in it, and each window is computed, with
+  all its finer levels, by the one tile holding its north-west cell, in one more round of
+  window-only tasks. Why not clip windows to the tiles: a cluster cut at a seam gives two
+  smaller boxes, which cover less than the one-process window and may leave fields out of it,
+  so the fine sizes would differ; a window planned on the whole grid is the one-process
+  window, so its sizes (computed with its own exact, source-bounded halo,
+  :func:`rasterfield.inputs.nested_inputs`) and its finer levels are the same, bit for bit.
+  Windows are renamed, once all are in, to the one-process names and order.
+- **Nesting with gradation**: the base level then takes in the windows' minima before it is
+  graded (:func:`rasterfield.nesting.grade`), so the rounds that settle the islands return no
+  outputs, and a last round computes every tile with the windows within its gradation halo (a
+  window near several tiles is computed by each of them; only its owner returns it), on a
+  base level that also covers the windows it owns (a window is capped by its graded parent):
+  a window as long as the grid makes its tile's base level as long as the grid. Such a build
+  computes its base level once more than the one-process build.
 
 size.pos is built from one quadtree per tile (:func:`rasterfield.io.pos.tile_quads`), with the
 first level's windows cut out of it, and one quadtree per window, with its children cut out,
 as :func:`rasterfield.io.pos.write_nested_pos` does: its quadrangles never cross a seam, which
 costs some quadrangles along the seams (measured by ``benchmarks/bench_tiles.py``), not
-accuracy: every quadrangle still meets the tolerance.
+accuracy: every quadrangle still meets the tolerance. Without gradation the tiles' records are
+written before the windows are known: they wait in a file in the staging folder and are cut
+around the windows geometrically (:func:`cut_holes`: the same bilinear field, so the same
+error) rather than into exact lattice cells as in one process.
 """
 
 from __future__ import annotations
@@ -85,6 +91,7 @@ from rasterfield.grid import Box, Grid, GridError, check_memory
 from rasterfield.inputs import (
     BYTES_PER_CELL,
     Inputs,
+    clip_sets,
     drop_outside,
     grid_of,
     halo_cells,
@@ -158,20 +165,19 @@ def read_inputs(config: Config, grid: Grid):
     read once, on the client: read, resolved and kept in reach of the whole grid and its halo,
     then checked by every field's criterion. Returns ``(coastlines, sets, skipped, halo)``;
     coastlines None without ``[coastlines]``. Raises ConfigError as the one-process build
-    does, and for sets with a ``clip``, which tiled builds do not cut yet."""
+    does."""
     halo = halo_cells(config, grid)
     if config.coastlines is None:
         return None, {}, {}, 0
-    clipped = [name for name, s in config.sets.items() if s.clip is not None]
-    if clipped:
-        raise ConfigError(f"{config.path}: [sets.{clipped[0]}]: clip: tiled builds do not cut "
-                          "coastlines by a clip yet; build without --tiles")
     work = grid.padded(halo)
     coast = read_config_coastlines(config, grid, work)
     sets = {name: resolve_set(config, coast, s) for name, s in config.sets.items()}
     coast, sets, skipped = drop_outside(coast, sets, work, config)
+    # checked on the pieces of the clipped sets, as in one process (each task cuts its own)
+    pieces = clip_sets(config, coast, sets, grid.crs)
     for fc in config.fields:
-        criteria.of(fc).validate(fc, sets, coast.ids)
+        criteria.of(fc).validate(fc, pieces.members if pieces else sets,
+                                 pieces.ids if pieces else coast.ids)
     return coast, sets, skipped, halo
 
 
@@ -188,13 +194,22 @@ def prepare_tile(config: Config, grid: Grid, box: Box, coast, sets: dict) -> Inp
     halo = halo_cells(config, tile)
     if coast is not None:
         coast, sets, _ = in_reach(coast, sets, tile.padded(halo))
-    inputs = Inputs(config, tile, tile.padded(halo), halo, coast, sets, {})
+    inputs = Inputs(config, tile, tile.padded(halo), halo, coast, sets, {},
+                    pieces=_pieces_of(config, coast, sets, grid))
     # a field with a set that has no coastline in reach of the tile is f_max on all of it
     inputs.windows, inputs.all_array = plan_windows(inputs)
     largest = max([w.array.size for w in inputs.windows.values()] + [inputs.all_array.size])
     check_memory(largest, BYTES_PER_CELL,
                  f"tile {tile.ny} x {tile.nx}: the largest array a field is computed on")
     return inputs
+
+
+def _pieces_of(config: Config, coast, sets: dict, grid: Grid):
+    """The clipped sets' pieces of the coastlines a task has (:func:`rasterfield.inputs.
+    clip_sets`; a set may have none in reach), None without clips or coastlines."""
+    if coast is None:
+        return None
+    return clip_sets(config, coast, sets, grid.crs, some_only=True)
 
 
 @dataclass(frozen=True)
@@ -364,7 +379,7 @@ def _refine(task: TileTask, grid: Grid) -> list:
 
     config = task.config
     whole = Inputs(config, grid, grid.padded(task.halo), task.halo, task.coastlines,
-                   task.sets, {})
+                   task.sets, {}, pieces=_pieces_of(config, task.coastlines, task.sets, grid))
     return nesting.refine(whole, None, None, Timings(), nesting.finest_of(config, grid),
                           level_size, first=[(w.box, list(w.only)) for w in task.windows])
 
