@@ -609,6 +609,8 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
             coast, sets, islands, plan = _settle(run, coast, sets, nest,
                                                  None if across_levels else writer)
         if islands["dropped"]:
+            from rasterfield.pipeline import ISLANDS_DROPPED
+
             skipped = {**skipped, ISLANDS_DROPPED: islands["dropped"]}
         first = _first_level(config, grid, tiles, plan) if nest else []
         windows = _Windows(folder, outputs)
@@ -679,10 +681,6 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
     report["manifest"] = manifest(folder, written + window_files)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
-
-
-ISLANDS_DROPPED = "island too small for the mesh ([mesh] min_island_area)"
-"""The reason dropped islands are counted under (:data:`rasterfield.pipeline.ISLANDS_DROPPED`)."""
 
 
 class _Rounds:
@@ -797,6 +795,7 @@ def _settle(run: _Rounds, coast, sets: dict, nest: bool, writer):
     Returns the coastlines and sets without them, the ``islands`` report and the last round's
     :class:`_Plan`.
     """
+    from rasterfield.geometry import ISLAND_FACTOR
     from rasterfield.pipeline import ISLAND_PASSES
 
     config, grid = run.config, run.grid
@@ -808,7 +807,7 @@ def _settle(run: _Rounds, coast, sets: dict, nest: bool, writer):
         if _judged(config) and cand.size:
             plan = run.base(coast, sets, _vertices(coast, cand, grid, run.side), nest,
                             cand.size, writer)
-            small = cand[area < _island_factor() * plan.smallest ** 2]
+            small = cand[area < ISLAND_FACTOR * plan.smallest ** 2]
         else:
             plan = None
             small = cand[area < (config.mesh.min_island_area or 0.0)]
@@ -823,12 +822,6 @@ def _settle(run: _Rounds, coast, sets: dict, nest: bool, writer):
     return coast, sets, {"dropped": len(dropped), "dropped_ids": dropped, "passes": passes,
                          "settled": not small.size,
                          "still_too_small": [coast.ids[k] for k in small]}, plan
-
-
-def _island_factor() -> float:
-    from rasterfield.geometry import ISLAND_FACTOR
-
-    return ISLAND_FACTOR
 
 
 def _candidates(coast, sets: dict, bounds):
