@@ -254,7 +254,8 @@ class TileTask:
 
 def _where(task: TileTask, grid: Grid) -> str:
     t = task.tile
-    return (f"tile {task.index} (rows {t.row0}:{t.row1}, columns {t.col0}:{t.col1};"
+    what = f"the windows of tile {task.index}" if task.windows_only else f"tile {task.index}"
+    return (f"{what} (rows {t.row0}:{t.row1}, columns {t.col0}:{t.col1};"
             f" bounds {[round(b, 6) for b in grid.window(t).bounds]})")
 
 
@@ -546,9 +547,9 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         with a note in the report, when the tile side is not a multiple of that block).
     outputs : iterable of str, optional
         Write only these of :data:`OUTPUTS` (file names, ``"fields"``, ``"criteria"``), when
-        the disk or the time is the limit; default all (``plot`` still decides size.png). The
-        manifest lists what was written; a build without size.pos, size.structured or the
-        criteria is not one ``mesh`` reuses.
+        the disk or the time is the limit; default all (``plot`` still decides size.png; the
+        nested windows' GeoTIFFs come with size.tif). The manifest lists what was written; a
+        build without size.pos, size.structured or the criteria is not one ``mesh`` reuses.
 
     Returns the report written to ``build.json``: the one-process report's keys (with
     ``islands`` and ``nesting`` as it writes them), with ``tiles`` (side, count, halo for
