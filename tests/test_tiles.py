@@ -152,7 +152,9 @@ def assert_pos_is_the_nested_field(out_one, one, out_tiled, grid, seed=5):
 
 def test_gradation_is_exact_across_seams_and_reaches_over_several_tiles(tmp_path, client):
     rate, side = 0.15, 8
-    cfg, _ = scene(tmp_path, 1, size={"gradation": rate})
+    # without nesting, to keep it fast (gradation across nested levels: the strait scene and
+    # the stereographic grid below)
+    cfg, _ = scene(tmp_path, 1, size={"gradation": rate}, grid=FLAT)
     grid = Grid.from_bounds(GRID["bounds"], RES, GRID["crs"])
     assert gradation_halo(cfg, grid) > 3 * side
     one = rf.build(cfg, tmp_path / "one", plot=False)
