@@ -531,3 +531,20 @@ def test_clipped_sets_of_one_polygon_give_the_one_process_build(tmp_path, client
     assert bool(one["nesting"]["windows"]) == (finest < 50.0)
     fjord, _ = read_tif(tmp_path / "tiled" / "criteria" / "fjord.tif")
     assert (fjord < F_MAX_FJORD).sum() > 100  # the clipped strait field acts
+
+
+def test_coastlines_given_in_memory_reach_the_tiles(tmp_path, client):
+    # the client reads the coastlines once and sends them: none need be in a file the workers
+    # can read (here there is no file at all)
+    geoms = {"south": shapely.box(-9000, -9000, 9000, 1000),
+             "island": shapely.Point(2500, 3000).buffer(600)}
+    raw = {"grid": {"crs": "EPSG:32634", "bounds": [0.0, 0.0, 6400.0, 4800.0],
+                    "resolution": 100.0, "finest": 100.0},
+           "coastlines": {"crs": "EPSG:32634"},
+           "fields": [{"name": "coast", "criterion": "proximity", "f_min": 0.0,
+                       "f_max": 3000.0, "size_min": 150.0, "size_max": 900.0}]}
+    one = rf.build(raw, tmp_path / "one", coastlines=geoms, plot=False)
+    tiled = rf.build(raw, tmp_path / "tiled", coastlines=geoms, tiles=16, client=client,
+                     plot=False)
+    assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
+    assert tiled["coastlines"]["kept"] == 2
