@@ -5,7 +5,8 @@ Every coastline criterion saturates at f_max and only the sources within its rea
 with its own source-bounded windows and halo, gives the numbers of the one-process build there.
 The client reads the coastlines once (:func:`read_inputs`) and sends each task only those in
 reach of the cells it computes, so the coastline files need not be seen by the workers (the DEM
-of bathymetry fields still is: **every worker must read it at the path in the config**).
+of bathymetry fields and a set's ``clip`` polygon file still are: **every worker must read them
+at the paths in the config**).
 Outputs need no shared filesystem: a worker returns its tile's arrays to the client, which
 writes them window by window into the staging folder (:func:`write_tiled_build`). On a cluster
 that does share a filesystem, the client still writes every output; the workers only read.
