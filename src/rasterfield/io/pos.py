@@ -399,7 +399,7 @@ def _cut_at_holes(nodes, x, y, i, j, holes):
     return np.concatenate(out) if out else np.zeros((0, _DOUBLES_PER_SQ), "<f8")
 
 
-def tile_quads(values, grid, box, tolerance=0.01) -> tuple[np.ndarray, float]:
+def tile_quads(values, grid, box, tolerance=0.01, holes=()) -> tuple[np.ndarray, float]:
     """The SQ records of one tile of an adaptive view, for :func:`pos_stream`: a quadtree of
     its own whose quadrangles never cross the tile's seams.
 
@@ -421,6 +421,10 @@ def tile_quads(values, grid, box, tolerance=0.01) -> tuple[np.ndarray, float]:
         The tile, in ``grid``'s cell indices.
     tolerance : float, optional
         Largest relative error at any node of a merged block (see :func:`write_pos`).
+    holes : sequence of (xmin, ymin, xmax, ymax), optional
+        Bounds of nested windows (on the grid's cell edges) whose own quadrangles fill them:
+        taken out of the tile's, as :func:`write_nested_pos` does (they may reach beyond the
+        tile).
 
     Returns
     -------
@@ -446,8 +450,11 @@ def tile_quads(values, grid, box, tolerance=0.01) -> tuple[np.ndarray, float]:
     nodes = np.pad(values.astype(np.float64, copy=False), pad, mode="edge")
     x = np.concatenate(([xmin] if pad[1][0] else [], x, [xmax] if pad[1][1] else []))
     y = np.concatenate(([ymax] if pad[0][0] else [], y, [ymin] if pad[0][1] else []))
-    r0q, r1q, c0q, c1q, max_err, _ = _quadtree(nodes, x, y, float(tolerance))
-    return _quad_records(nodes, x, y, r0q, r1q, c0q, c1q), max_err
+    r0q, r1q, c0q, c1q, max_err, crossing = _quadtree(nodes, x, y, float(tolerance), holes)
+    records = _quad_records(nodes, x, y, r0q, r1q, c0q, c1q)
+    if crossing[0].size:
+        records = np.concatenate([records, _cut_at_holes(nodes, x, y, *crossing, holes)])
+    return records, max_err
 
 
 class PosStream:
