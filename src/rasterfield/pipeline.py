@@ -439,7 +439,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     grid = inputs.grid
     # land is masked in the GeoTIFFs (values kept: gmsh interpolates across the coast)
     land = land_mask(inputs.coastlines, grid) if inputs.coastlines is not None else None
-    with Beside(timings) as beside:
+    with _Beside(timings) as beside:
         def sink(result: FieldResult):
             # the criterion beside, the size here: the field's grids are not held any longer
             name = result.config.name
@@ -514,7 +514,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     return report
 
 
-class Beside:
+class _Beside:
     """Writers run on one thread beside the main one, each job a stage of ``timings`` (so
     stage times overlap; ``names`` lists the stages that ran here). GDAL compresses and writes
     with the GIL released, so on two cores a field's two GeoTIFFs are written at once, and
@@ -523,9 +523,9 @@ class Beside:
     before the next field, so peak memory is that of writing one file after the other.
 
     At most one job waits: :meth:`submit` first waits for the one before, and raises its
-    error. Leaving the block waits for the
-    last job; after an error in the block it waits too, so that nothing writes into a folder
-    the caller is about to discard, and the block's error is the one raised."""
+    error. Leaving the block waits for the last job; after an error in the block it waits too,
+    so that nothing writes into a folder the caller is about to discard, and the block's error
+    is the one raised."""
 
     def __init__(self, timings: Timings):
         from concurrent.futures import ThreadPoolExecutor
