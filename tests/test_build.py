@@ -114,6 +114,35 @@ def test_failed_build_leaves_no_partial_output(tmp_path, monkeypatch):
     assert list(out.rglob("*")) == []
 
 
+@pytest.mark.parametrize("which", ["criterion", "figure"])
+def test_a_writer_failing_on_the_writer_thread_fails_the_build_and_leaves_nothing(
+        tmp_path, monkeypatch, which):
+    """The criterion GeoTIFFs and size.png are written on a second thread: an error there is
+    the build's error, raised before anything is committed."""
+    cfg = channel_config(tmp_path)
+    out = tmp_path / "out"
+    import rasterfield.io.geotiff as geotiff
+    import rasterfield.plot as plot
+
+    if which == "criterion":
+        real = geotiff.write_geotiff
+
+        def broken(path, *args, **kwargs):
+            if "criteria" in str(path):
+                raise RuntimeError("criterion writer broke")
+            return real(path, *args, **kwargs)
+
+        monkeypatch.setattr(geotiff, "write_geotiff", broken)
+    else:
+        def broken(*args, **kwargs):
+            raise RuntimeError("figure writer broke")
+
+        monkeypatch.setattr(plot, "plot_size", broken)
+    with pytest.raises(RuntimeError, match=f"{which} writer broke"):
+        build(cfg, out)
+    assert list(out.rglob("*")) == []
+
+
 def test_cli_build_reports_bad_config_and_exits_2(tmp_path, capsys):
     (tmp_path / "c.toml").write_text("[grid]\ncrs = 'EPSG:32634'\n")
     assert main(["build", str(tmp_path / "c.toml"), "--out", str(tmp_path / "o")]) == 2
