@@ -81,6 +81,8 @@ class SeaGeometry:
     islands_kept, islands_dropped, lakes_dropped : int
         Islands (holes) kept and dropped as smaller than ``min_island_area``; separate parts of
         the sea (lakes, enclosed bays) dropped for the same reason.
+    members_kept : int
+        Islands kept below that threshold because they hold set members' land.
     min_island_area : float or None
         The fixed threshold from the config, or None for the default (ISLAND_FACTOR s^2).
     coarsen : float
@@ -117,6 +119,7 @@ class SeaGeometry:
     corner_angle: float | None = CORNER_ANGLE
     removed: list[dict] = field(default_factory=list)
     moved: dict = field(default_factory=dict)
+    members_kept: int = 0
 
     def ring_xy(self, ring: list[int]) -> np.ndarray:
         """Closed coordinate array of a ring (first point repeated last)."""
@@ -138,6 +141,7 @@ class SeaGeometry:
             "open_curves": len(self.pieces) - len(coast),
             "islands_kept": self.islands_kept,
             "islands_dropped": self.islands_dropped,
+            "islands_kept_as_members": self.members_kept,
             "lakes_dropped": self.lakes_dropped,
             "min_island_area": self.min_island_area if self.min_island_area is not None
             else f"{ISLAND_FACTOR:g} x (smallest size on the island's coast)^2",
@@ -167,7 +171,8 @@ def _removed_summary(removed: list[dict], corner_angle) -> dict:
 
 def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
                  min_island_area: float | None = None, coarsen: float = 0.5,
-                 straits=(), corner_angle: float | None = CORNER_ANGLE) -> SeaGeometry:
+                 straits=(), corner_angle: float | None = CORNER_ANGLE, size_at=None,
+                 keep=()) -> SeaGeometry:
     """The sea of the mesh domain, checked and coarsened.
 
     Parameters
@@ -191,6 +196,15 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         Features thinner than the local size and corners sharper than this (degrees) are
         removed before coarsening (:func:`rasterfield.coastclean.remove_thin_features`);
         None: no such treatment.
+    size_at : callable, optional
+        ``size_at(x, y) -> ndarray``: the size gmsh meshes with, against which features are
+        thin and islands small (default: ``size`` bilinearly; a nested build's finer levels,
+        :func:`rasterfield.nesting.composite`, hold sizes the base grid floors). Coarsening,
+        densifying and the coast's displacement use ``size``.
+    keep : sequence of int
+        Positions in ``coastlines`` of land never dropped as an island too small for the size
+        (set members: a field was asked for them); ``islands_kept_as_members`` counts those
+        kept below the threshold.
 
     Raises
     ------
@@ -202,14 +216,15 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     sea_in = sea_polygons(coastlines, bounds)
     sea, removed = sea_in, []
 
-    def size_at(x, y):
+    def base_size_at(x, y):
         return bilinear(size, grid, x, y)
 
+    size_at = size_at or base_size_at
     if corner_angle is not None:
         sea, removed = remove_thin_features(sea_in, size_at, bounds, coastlines, straits,
                                             corner_angle)
-    polys, islands_kept, islands_dropped, lakes_dropped = drop_small(
-        sea, size, grid, bounds, min_island_area)
+    polys, islands_kept, islands_dropped, lakes_dropped, members_kept = drop_small(
+        sea, size_at, bounds, min_island_area, _inside_points(coastlines, keep))
     if not polys:
         raise GeometryError(f"the mesh domain {list(bounds)} holds no sea: only {lakes_dropped} "
                             "enclosed water bodies smaller than the minimum island area")
@@ -219,15 +234,30 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     added = densify_pieces(pieces, size, grid)
     geometry = SeaGeometry(bounds, pieces, surfaces, islands_kept, islands_dropped, lakes_dropped,
                            min_island_area, coarsen, repaired, added, corner_angle=corner_angle,
-                           removed=removed)
+                           removed=removed, members_kept=members_kept)
     geometry.close = close_coastlines(geometry, size, grid)
     # what the mesh leaves out on purpose (removed features, dropped islands and lakes) is
     # not the coast moving
     left_out = shapely.symmetric_difference(sea_in, shapely.MultiPolygon(polys))
     geometry.moved = coast_moved(_coast_of(sea_in, bounds), _linestrings(
         [p.xy for p in pieces if p.kind == "coast"]) if any(p.kind == "coast" for p in pieces)
-        else shapely.LineString(), left_out, size_at, grid.resolution / 2)
+        else shapely.LineString(), left_out, base_size_at, grid.resolution / 2)
     return geometry
+
+
+def _inside_points(coastlines, positions) -> np.ndarray:
+    """A point inside every part of the land of each of these coastlines (shapely Points; an
+    open line has none)."""
+    if coastlines is None or not len(positions):
+        return np.empty(0, dtype=object)
+    points = []
+    for k in np.asarray(positions, np.int64):
+        land = coastlines.land[k]
+        parts = (shapely.get_parts(land) if land is not None else
+                 [shapely.Polygon(p) for p in shapely.get_parts(coastlines.lines[k])
+                  if p.is_closed and len(p.coords) >= 4])
+        points += [shapely.point_on_surface(p) for p in parts if not p.is_empty]
+    return np.array(points, dtype=object)
 
 
 def _coast_of(sea, bounds) -> shapely.Geometry:
@@ -337,11 +367,14 @@ def too_small_islands(coastlines, size: np.ndarray, grid: Grid, bounds,
     return candidates[shapely.area(shapes[candidates]) < threshold]
 
 
-def drop_small(sea, size: np.ndarray, grid: Grid, bounds, min_island_area=None):
+def drop_small(sea, size_at, bounds, min_island_area=None, keep=()):
     """Drop islands (holes) and enclosed parts of the sea (lakes, bays cut off by land) smaller
-    than the island threshold; parts that reach the domain edge are open sea and always kept.
+    than the island threshold; parts that reach the domain edge are open sea and always kept,
+    and so are islands holding any of the points ``keep`` (set members' land).
 
-    Returns ``(polygons, islands_kept, islands_dropped, lakes_dropped)``.
+    ``size_at(x, y) -> ndarray``: the size field (CRS units). Returns ``(polygons,
+    islands_kept, islands_dropped, lakes_dropped, members_kept)``, the last the islands kept
+    below the threshold for holding a point of ``keep``.
     """
     polys = [p for p in shapely.get_parts(sea) if p.area > 0]
     rings = [p.exterior for p in polys] + [h for p in polys for h in p.interiors]
@@ -350,7 +383,7 @@ def drop_small(sea, size: np.ndarray, grid: Grid, bounds, min_island_area=None):
     area = shapely.area(shapely.polygons(np.array(rings, dtype=object)))
     if min_island_area is None:
         xy, where = shapely.get_coordinates(np.array(rings, dtype=object), return_index=True)
-        s = bilinear(size, grid, xy[:, 0], xy[:, 1])
+        s = size_at(xy[:, 0], xy[:, 1])
         smallest = np.full(len(rings), np.inf)
         np.minimum.at(smallest, where, s)
         threshold = ISLAND_FACTOR * smallest ** 2
@@ -359,15 +392,23 @@ def drop_small(sea, size: np.ndarray, grid: Grid, bounds, min_island_area=None):
     is_hole = np.arange(len(rings)) >= len(polys)
     open_sea = ~is_hole & shapely.intersects(np.array(rings, dtype=object),
                                              shapely.box(*bounds).exterior)
-    keep = (area >= threshold) | open_sea
+    member = np.zeros(len(rings), bool)
+    if len(keep):
+        hole_at = np.flatnonzero(is_hole)
+        i, _ = shapely.STRtree(np.asarray(keep, dtype=object)).query(
+            shapely.polygons(np.array(rings, dtype=object)[hole_at]), predicate="contains")
+        member[hole_at[i]] = True
+    big = (area >= threshold) | open_sea
+    kept_ring = big | member
     kept = []
     for k, p in enumerate(polys):
-        if not keep[k]:
+        if not kept_ring[k]:
             continue
-        holes = [rings[j] for j in np.flatnonzero(is_hole & keep & (owner == k))]
+        holes = [rings[j] for j in np.flatnonzero(is_hole & kept_ring & (owner == k))]
         kept.append(shapely.Polygon(p.exterior, holes))
-    return (kept, int((is_hole & keep & keep[owner]).sum()),
-            int((is_hole & ~keep & keep[owner]).sum()), int((~is_hole & ~keep).sum()))
+    alive = is_hole & kept_ring[owner]
+    return (kept, int((alive & kept_ring).sum()), int((alive & ~kept_ring).sum()),
+            int((~is_hole & ~kept_ring).sum()), int((alive & member & ~big).sum()))
 
 
 def split_rings(polys, bounds):

@@ -97,6 +97,30 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
     return report
 
 
+def nested_size_at(folder: Path, built: dict, size, grid):
+    """The size gmsh meshes with at points, ``size_at(x, y) -> ndarray``: with nested windows
+    in the build (``built``, its ``build.json``), the finest level at every point
+    (:func:`rasterfield.nesting.composite`, as ``size.pos`` holds it), so the geometry judges
+    features and islands against the sizes the mesh will have, not the base grid's floor;
+    None without windows (the base grid alone)."""
+    from rasterfield.nesting import composite, read_levels
+
+    levels = read_levels(folder, built)
+    if not levels:
+        return None
+    levels = [(size, grid), *levels]
+    return lambda x, y: composite(levels, x, y)
+
+
+def set_members(inputs) -> list[int]:
+    """Positions of every coastline named in a set: the mesher keeps their islands whatever
+    their size, as the build does (:func:`rasterfield.pipeline.settled_size_grid`)."""
+    import numpy as np
+
+    return np.unique(np.concatenate([np.empty(0, np.int64),
+                                     *map(np.asarray, inputs.sets.values())])).tolist()
+
+
 def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
           timings) -> dict:
     """Mesh from the build in ``src``, writing the mesh files into ``stage``."""
@@ -111,7 +135,9 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
         geometry = sea_geometry(inputs.coastlines, size, grid, config.mesh.bounds,
                                 config.mesh.min_island_area, config.mesh.coarsen,
                                 straits=strait_sides(config, inputs),
-                                corner_angle=config.mesh.corner_angle or None)
+                                corner_angle=config.mesh.corner_angle or None,
+                                size_at=nested_size_at(src, built, size, grid),
+                                keep=set_members(inputs))
     for c in geometry.close[:5]:
         log.warning("coastlines %s and %s are %.4g apart at x=%.6g, y=%.6g, where the size is "
                     "%.4g: their 1D meshes may cross (a strait or group field there resolves it)",
