@@ -20,8 +20,8 @@ from rasterfield.geometry import GeometryError, Piece, SeaGeometry, sea_geometry
 from rasterfield.grid import Grid
 from rasterfield.io.structured import write_structured
 from rasterfield.gmsh_driver import mesh_sea
-from rasterfield.mesh_report import (MeshError, _coast_nodes, _graph, _layers, check_boundary,
-                                     format_report)
+from rasterfield.mesh_report import (MeshError, _coast_nodes, _cut_reason, _graph, _layers,
+                                     check_boundary, format_report)
 from rasterfield.meshing import run_mesh
 
 CRS = "EPSG:32634"
@@ -316,6 +316,59 @@ def test_layers_count_from_the_two_coasts_of_the_section_not_an_island_between(t
     low = rock_nodes[mesh.xy[rock_nodes, 1] < 500]
     high = rock_nodes[mesh.xy[rock_nodes, 1] >= 500]
     assert _layers(graph, mesh.xy, np.union1d(south, low), np.union1d(north, high), p, s) < 10
+
+
+def _mainland_and_islet(islet):
+    """A mainland south of y = 0 and ``islet`` in the sea north of it, on a 100 m grid of
+    uniform size 100 m (the island threshold 4 x 100^2 = 40,000 m^2)."""
+    grid = Grid.from_bounds((-2000, -1000, 2000, 3000), 100, CRS)
+    size = np.full(grid.shape, 100.0, np.float32)
+    land = np.array([shapely.box(-3000, -2000, 3000, 0), islet], dtype=object)
+    return _as_coastlines(land, ["main", "islet"], "test"), size, grid
+
+
+def _islet_meshed(geometry) -> bool:
+    return any("islet" in p.names for p in geometry.pieces)
+
+
+def test_set_member_islands_are_kept_whatever_their_size():
+    # 50 x 50 m: 2,500 m^2, far below the threshold of 40,000 m^2
+    coast, size, grid = _mainland_and_islet(shapely.box(-25, 1000, 25, 1050))
+    dropped = sea_geometry(coast, size, grid, corner_angle=None)
+    assert (dropped.islands_kept, dropped.islands_dropped) == (0, 1)
+    assert not _islet_meshed(dropped)
+    kept = sea_geometry(coast, size, grid, corner_angle=None, keep=[1])
+    assert (kept.islands_kept, kept.islands_dropped) == (1, 0)
+    assert kept.summary()["islands_kept_as_members"] == 1
+    assert _islet_meshed(kept)
+    # the islet's coast is meshed where it is: its area back from the kept ring
+    hole = kept.polygons().geoms[0].interiors[0]
+    assert shapely.Polygon(hole).area == pytest.approx(2500.0, rel=1e-6)
+    # keeping the mainland changes nothing: it is no island
+    assert sea_geometry(coast, size, grid, corner_angle=None, keep=[0]).islands_kept == 0
+
+
+def test_thin_islands_are_judged_against_the_size_at_points_not_the_base_grid():
+    # 30 m wide, 600 m long: thinner than the grid's 100 m, not than a nested level's 10 m
+    coast, size, grid = _mainland_and_islet(shapely.box(-300, 1000, 300, 1030))
+    base = sea_geometry(coast, size, grid)
+    assert not _islet_meshed(base)
+    assert any(f["names"] == ["islet"] and f["kind"] == "land" and f["removed"]
+               for f in base.removed)
+    nested = sea_geometry(coast, size, grid, size_at=lambda x, y: np.full(np.shape(x), 10.0))
+    assert _islet_meshed(nested)
+    assert not any("islet" in f["names"] for f in nested.removed)
+    assert nested.islands_kept == 1
+
+
+def test_a_cut_section_says_which_shore_the_mesh_lacks_there():
+    xy = np.array([[0.0, 0.0], [0.0, 100.0], [400.0, 100.0]])
+    p, s = np.array([0.0, 0.0]), np.array([0.0, 100.0])
+    # the starboard shore's only node is 400 from its end of the section, the corridor 50 wide
+    reason = _cut_reason(xy, np.array([0]), np.array([2]), p, s)
+    assert reason.startswith("the starboard shore's nearest mesh node lies 400 from")
+    # both shores there: land across the corridor is the reason left
+    assert "land or a dropped feature" in _cut_reason(xy, np.array([0]), np.array([1]), p, s)
 
 
 @pytest.mark.parametrize("window, match", [

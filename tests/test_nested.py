@@ -100,6 +100,28 @@ def test_a_channel_a_third_of_a_base_cell_wide_gets_n_elements_across(tmp_path):
     assert hops[north].min() >= n
 
 
+def test_the_mesher_judges_the_coast_against_the_nested_sizes_not_the_base_floor(tmp_path):
+    # a channel 100 wide on a 300 m grid, n = 6: 16.7 m across it, below the base floor of 30 m
+    gap, n = 100.0, 6
+    cfg = channel_config(tmp_path, gap, 3 * gap, n=n)
+    report = build(cfg, tmp_path / "out", plot=False)
+    from rasterfield.io.geotiff import read_geotiff
+    from rasterfield.grid import bilinear
+    from rasterfield.meshing import nested_size_at
+
+    size, grid = read_geotiff(tmp_path / "out" / layout.SIZE_TIF)
+    size_at = nested_size_at(tmp_path / "out", report, size, grid)
+    x = np.linspace(2000.0, 3500.0, 7)  # the straight stretch, mid-channel
+    y = np.full_like(x, gap / 2)
+    assert bilinear(size, grid, x, y).min() >= 0.1 * 3 * gap * (1 - 1e-6)
+    # w / n of the true gap, to the finest level's width error (1.42 cells of 300 / 32)
+    np.testing.assert_allclose(size_at(x, y), gap / n, atol=1.42 * 3 * gap / 32 / n)
+    # no windows: the mesher reads the base grid alone
+    flat = channel_config(tmp_path, gap, 3 * gap, n=n, finest=3 * gap, name="flat.toml")
+    assert nested_size_at(tmp_path / "flat", build(flat, tmp_path / "flat", plot=False),
+                          size, grid) is None
+
+
 def test_without_nesting_the_same_channel_gets_fewer_than_n(tmp_path):
     gap, n = 100.0, 6
     cfg = channel_config(tmp_path, gap, 3 * gap, n=n, finest=3 * gap)

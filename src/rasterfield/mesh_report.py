@@ -44,6 +44,9 @@ from rasterfield.timing import format_timings
 SECTIONS_PER_FIELD = 8
 LAYERS_CUT = ("no path of mesh edges joins the two shores inside the corridor one width wide "
               "around the section (land or a dropped feature cuts it)")
+SHORE_AWAY = ("the {side} shore's nearest mesh node lies {gap:.4g} from the section's end, beyond "
+              "the corridor one width wide: that stretch of coast is not in the mesh (removed as "
+              "a feature thinner than the local size, or coarsened away)")
 
 
 class MeshError(ValueError):
@@ -163,7 +166,10 @@ def elements_across(config: Config, inputs, folder, geometry: SeaGeometry, mesh:
     ``sections`` (each with ``x``, ``y`` of its middle, ``width`` (CRS units), ``design`` =
     width / size at the middle, the count the size field asks for there (below n where size_min
     or the floor caps it), ``layers`` (with ``layers_reason`` where it is None) and
-    ``edges_crossed``, see the module docstring) and the ``min`` / ``median`` of each.
+    ``edges_crossed``, see the module docstring) and the ``min`` / ``median`` of each;
+    ``unmeshed_sections`` (``x``, ``y``, ``width`` and ``coastlines``, those of the shore with
+    no mesh node: a coastline the mesher left out) are candidates skipped for that, and
+    ``sections_without_meshed_shores`` counts them.
     """
     out = []
     fields = [f for f in config.fields if criteria.of(f).is_width]
@@ -185,7 +191,7 @@ def elements_across(config: Config, inputs, folder, geometry: SeaGeometry, mesh:
     for fc in fields:
         crit, cgrid = read_geotiff(folder / layout.criterion_tif(fc.name))
         windows = read_levels(folder, build, fc.name) if len(sizes) > 1 else []
-        sections, unmeshed = [], 0
+        sections, unmeshed = [], []
         # more candidates than kept: a section between islets the geometry dropped (too
         # small) has no shore in the mesh and is skipped, counted
         for p, s, p_ids, s_ids in narrowest_sections(crit, cgrid, fc, inputs, sea,
@@ -196,17 +202,24 @@ def elements_across(config: Config, inputs, folder, geometry: SeaGeometry, mesh:
             width = float(np.hypot(*(s - p)))
             p_nodes, s_nodes = _shore_nodes(mesh, geometry, inputs, ids, p_ids, s_ids)
             if not len(p_nodes) or not len(s_nodes):
-                unmeshed += 1
+                # the shore with no mesh node: its coastlines (the first ten)
+                names = _source(inputs).ids
+                missing = [str(names[k]) for side, nodes in ((p_ids, p_nodes), (s_ids, s_nodes))
+                           if not len(nodes) for k in side]
+                unmeshed.append({"x": float(mid[0]), "y": float(mid[1]), "width": width,
+                                 "coastlines": missing[:10]})
                 continue
             layers = _layers(graph, mesh.xy, p_nodes, s_nodes, p, s)
             sections.append({
                 "x": float(mid[0]), "y": float(mid[1]), "width": width,
                 "design": width / float(composite(sizes, mid[0], mid[1])),
                 "layers": layers,
-                **({} if layers is not None else {"layers_reason": LAYERS_CUT}),
+                **({} if layers is not None else
+                   {"layers_reason": _cut_reason(mesh.xy, p_nodes, s_nodes, p, s)}),
                 "edges_crossed": _edges_crossed(mesh.xy, edges, p, s)})
         entry = {"name": fc.name, "criterion": fc.criterion, "n": fc.n, "sections": sections,
-                 "sections_without_meshed_shores": unmeshed}
+                 "sections_without_meshed_shores": len(unmeshed),
+                 "unmeshed_sections": unmeshed}
         for key in ("layers", "edges_crossed", "design"):
             v = [c[key] for c in sections if c[key] is not None]
             entry[key] = ({"min": min(v), "median": float(np.median(v))} if v else None)
@@ -332,6 +345,17 @@ def _layers(graph, xy, port_nodes, starboard_nodes, p, s) -> int | None:
     dist = csgraph.dijkstra(sub, directed=False, unweighted=True, indices=src, min_only=True)
     best = dist[dst].min()
     return int(best) if math.isfinite(best) else None
+
+def _cut_reason(xy, port_nodes, starboard_nodes, p, s) -> str:
+    """Why :func:`_layers` found no path: a shore whose nearest mesh node lies outside the
+    corridor (farther than half the width from its end of the section), else land across it."""
+    half = float(np.hypot(*(s - p))) / 2
+    for side, nodes, end in (("port", port_nodes, p), ("starboard", starboard_nodes, s)):
+        gap = float(np.hypot(*(xy[nodes] - end).T).min())
+        if gap > half:
+            return SHORE_AWAY.format(side=side, gap=gap)
+    return LAYERS_CUT
+
 
 def _edges_crossed(xy, edges, p, s) -> int:
     """Number of mesh edges that the segment p-s properly crosses."""
