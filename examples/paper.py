@@ -753,6 +753,12 @@ def tuned_sections(all_runs: dict, analysis: dict, quick: bool) -> list[str]:
         "",
         *regions,
         "",
+        "## Elements across the narrowest sections",
+        "",
+        ACROSS_LEGEND,
+        "",
+        *across_rows(all_runs, analysis),
+        "",
         "## Figures (like the paper's Figures 3-8)",
         "",
         *pngs,
@@ -773,6 +779,81 @@ RESOLUTION_LEGEND = (
     "min(background, w / N), so values below 1 are where the background is finer. *At the "
     "floor*: triangles of the field with w / N below twice the size floor (a tenth of a "
     "cell), left out of that ratio: there the raster cannot tell the width.")
+
+
+ACROSS_TARGET = 0.8
+"""Issue 11's target: layers counted across every narrowest section >= this times N."""
+
+ACROSS_LEGEND = (
+    "The narrowest cross-sections of each region's field (`mesh.json` `elements_across`, "
+    "found on the finest nested level): width min / median, the elements the size field asks "
+    "for (width / size at the middle) and the layers counted on the mesh, min / median. "
+    f"*Short*: sections with fewer than {ACROSS_TARGET:g} N layers (or none counted), and how "
+    "many of them are narrower than N times the finest level's size floor, where the field "
+    "itself cannot ask for N. *Uncounted*: sections whose corridor is cut (layers None, with "
+    "the reason) and candidate sections skipped because a shore has no mesh node (the "
+    "coastlines the mesh lacks).")
+
+
+def finest_floor(build: dict) -> float:
+    """The size floor of a build's finest level (grid CRS units): a tenth of its finest cell
+    (the base cell without nesting; the configs here set no ``[size] floor``)."""
+    cells = [w["resolution"] for w in build.get("nesting", {}).get("windows", [])]
+    return min(cells + [build["grid"]["resolution"]]) / 10
+
+
+def across_stats(ea: dict, n: int, floor: float) -> dict:
+    """Counts of one field's ``elements_across`` entry against N (see :data:`ACROSS_LEGEND`)."""
+    sections = ea["sections"]
+    short = [s for s in sections if s["layers"] is None or s["layers"] < ACROSS_TARGET * n]
+    widths = [s["width"] for s in sections]
+    return {
+        "sections": len(sections),
+        "width": (min(widths), float(np.median(widths))) if widths else None,
+        "design": (ea["design"]["min"], ea["design"]["median"]) if ea.get("design") else None,
+        "layers": (ea["layers"]["min"], ea["layers"]["median"]) if ea.get("layers") else None,
+        "short": len(short),
+        "short_below_floor": sum(s["width"] < n * floor for s in short),
+        "cut": [(s["x"], s["y"], s.get("layers_reason", "")) for s in sections
+                if s["layers"] is None],
+        "unmeshed": ea.get("unmeshed_sections",
+                           [{}] * ea.get("sections_without_meshed_shores", 0)),
+    }
+
+
+def across_rows(all_runs: dict, analysis: dict) -> list[str]:
+    """The table of :data:`ACROSS_LEGEND`, one row per region and N > 0, then one line per
+    uncounted section."""
+    rows = ["| region | N | sections | width (m) min / median | asked min / median | "
+            "layers min / median | short (narrower than N x floor) | uncounted |",
+            "|---|---|---|---|---|---|---|---|"]
+    notes = []
+    for key, per_n in analysis.items():
+        d = DOMAINS[key]
+        for r in d.regions:
+            for n, entry in per_n.items():
+                ea = entry["regions"][r.key].get("elements_across")
+                if not n or not ea:
+                    continue
+                floor = finest_floor(all_runs[key][n]["build"])
+                st = across_stats(ea, n, floor)
+
+                def pair(v, fmt):
+                    return "-" if v is None else f"{v[0]:{fmt}} / {v[1]:{fmt}}"
+
+                uncounted = len(st["cut"]) + len(st["unmeshed"])
+                rows.append(f"| {r.title} | {n} | {st['sections']} | {pair(st['width'], '.0f')} "
+                            f"| {pair(st['design'], '.1f')} | {pair(st['layers'], 'g')} | "
+                            f"{st['short']} ({st['short_below_floor']}) | {uncounted} |")
+                for x, y, why in st["cut"]:
+                    notes.append(f"- {r.title}, N = {n}: no layers counted at x = {x:.0f}, "
+                                 f"y = {y:.0f}: {why}")
+                for u in st["unmeshed"]:
+                    if u:
+                        notes.append(f"- {r.title}, N = {n}: section {u['width']:.0f} m wide at "
+                                     f"x = {u['x']:.0f}, y = {u['y']:.0f} skipped: no mesh node "
+                                     f"on {', '.join(u['coastlines'])}")
+    return rows + ([""] + notes if notes else [])
 
 
 def summary(all_runs: dict, analysis: dict) -> list[str]:

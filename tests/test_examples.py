@@ -217,3 +217,26 @@ def test_quick_results_carry_only_this_runs_numbers(paper, quick):
         paper_count = paper.TABLE_2[MESHED][n][1]
         assert re.search(rf"\| {paper_count:,} \([0-9.]+ s\) \| {triangles:,} \(", line), line
     assert "= 0.2 f1 = 0.2 w / N" in text and "5 N elements across, not N" in text
+
+
+def test_across_counts_short_sections_and_those_narrower_than_n_floors(paper):
+    """RESULTS.md's elements-across table: a section is short below 0.8 N layers or with none
+    counted; those narrower than N x the finest level's floor are counted apart."""
+    build = {"grid": {"resolution": 500.0},
+             "nesting": {"windows": [{"resolution": 250.0}, {"resolution": 62.5}]}}
+    floor = paper.finest_floor(build)
+    assert floor == 6.25
+    assert paper.finest_floor({"grid": {"resolution": 500.0}}) == 50.0
+
+    def section(width, layers):
+        return {"x": 0.0, "y": 0.0, "width": width, "design": 10.0, "layers": layers,
+                **({"layers_reason": "cut"} if layers is None else {})}
+
+    # n = 10: 0.8 n = 8 layers; n x floor = 62.5 m
+    entry = {"sections": [section(40.0, None), section(80.0, 7), section(90.0, 8),
+                          section(300.0, 12)],
+             "design": {"min": 9.0, "median": 10.0}, "layers": {"min": 7, "median": 8},
+             "unmeshed_sections": [{"x": 1.0, "y": 2.0, "width": 50.0, "coastlines": ["a"]}]}
+    st = paper.across_stats(entry, 10, floor)
+    assert (st["sections"], st["short"], st["short_below_floor"]) == (4, 2, 1)
+    assert st["width"] == (40.0, 85.0) and len(st["cut"]) == 1 and len(st["unmeshed"]) == 1
