@@ -371,6 +371,32 @@ def test_a_cut_section_says_which_shore_the_mesh_lacks_there():
     assert "land or a dropped feature" in _cut_reason(xy, np.array([0]), np.array([1]), p, s)
 
 
+def test_sections_beside_a_neck_between_two_round_islands_are_one_section(tmp_path):
+    # two discs of radius 1500 m, 50 m apart at x = 0: every cell near the neck has its nearest
+    # shore points at the neck, so cells two widths apart gave the neck's section again
+    r, gap = 1500.0, 50.0
+    discs = [shapely.Point(0, -(r + gap / 2)).buffer(r, 256),
+             shapely.Point(0, r + gap / 2).buffer(r, 256)]
+    write_coast(tmp_path / "coast.gpkg", discs, ["a", "b"])
+    cfg = write_config(
+        tmp_path / "c.toml", {"crs": CRS, "bounds": [-2500.0, -3500.0, 2500.0, 3500.0],
+                              "resolution": 200.0},
+        {"path": "coast.gpkg", "id": "name"}, {"pair": {"ids": ["a", "b"]}},
+        [{"name": "pair", "criterion": "group", "set": "pair", "n": 4, "f_min": 0.0,
+          "f_max": 1000.0, "size_min": 0.0, "size_max": 1000.0},
+         {"name": "coast", "criterion": "proximity", "f_min": 0.0, "f_max": 2000.0,
+          "size_min": 250.0, "size_max": 600.0}])
+    sections = run_mesh(cfg, tmp_path / "out")["elements_across"][0]["sections"]
+    assert len(sections) >= 2
+    # the narrowest is the neck itself, to a cell of the finest level (200 / 32 m)
+    assert sections[0]["width"] == pytest.approx(gap, rel=0.01)
+    assert np.hypot(sections[0]["x"], sections[0]["y"]) < 200.0 / 32
+    mids = np.array([(s["x"], s["y"]) for s in sections])
+    for i, s in enumerate(sections):
+        apart = np.hypot(*(mids[i + 1:] - mids[i]).T)
+        assert (apart >= 2 * s["width"]).all(), (i, apart, s["width"])
+
+
 @pytest.mark.parametrize("window, match", [
     ((20000.0, 0.0, 30000.0, 1000.0), "outside the mesh domain"),
     ((1000.0, 0.0, 0.0, 1000.0), "inverted"),

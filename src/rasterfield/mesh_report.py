@@ -7,9 +7,10 @@ Elements across
 ---------------
 For every width field (strait, group) the narrowest cross-sections are sampled from its criterion
 grid (``criteria/<name>.tif``: f = w / n inside the field, f_max beyond): the cells of smallest w
-in the sea, at least two widths apart. Each cross-section is the segment between the nearest
-points of its two shores (as the criterion defines them: port and starboard, or the nearest and
-the nearest *different* coastline of a group). Two counts are reported for each:
+in the sea, at least two widths apart (the cells, and the sections' middles). Each cross-section
+is the segment between the nearest points of its two shores (as the criterion defines them: port
+and starboard, or the nearest and the nearest *different* coastline of a group). Two counts are
+reported for each:
 
 ``edges_crossed``
     mesh edges the segment crosses. A segment through a layer of triangles usually crosses two
@@ -234,7 +235,8 @@ def narrowest_sections(crit: np.ndarray, grid: Grid, fc, inputs, sea, most: int,
     The cells of smallest criterion inside the field (f < f_max) and in the sea are taken in
     order, each at least two widths from those already taken; the section is the segment between
     the nearest points of the field's two coastlines to the cell. Sections that leave the sea
-    (the two nearest points on either side of an island) are skipped. ``windows``: the field's
+    (the two nearest points on either side of an island) are skipped, and so are sections whose
+    middle lies within two widths of the middle of one kept before (the same section again). ``windows``: the field's
     criterion in nested refinement windows, ``(crit, grid, parent)`` as
     :func:`rasterfield.nesting.read_levels` gives them; each cell is then taken from the
     finest level that holds it.
@@ -262,7 +264,7 @@ def narrowest_sections(crit: np.ndarray, grid: Grid, fc, inputs, sea, most: int,
     x, y, f = x[wet], y[wet], f[wet]
     kind = criteria.of(fc)
     free = np.ones(len(x), bool)
-    out = []
+    out, taken = [], []  # taken: (middle, width) of the sections kept
     while len(out) < most and free.any():
         k = int(np.argmax(free))
         point = shapely.Point(x[k], y[k])
@@ -271,10 +273,16 @@ def narrowest_sections(crit: np.ndarray, grid: Grid, fc, inputs, sea, most: int,
         p, s = (np.array(shapely.shortest_line(point, side).coords[1]) for side in sides)
         if np.array_equal(p, s):  # the two coastlines touch: no width to cross
             continue
+        mid = (p + s) / 2
+        # cells two widths apart can still give one section: the nearest shore points of a
+        # cell beside a neck between two rounded shores lie at the neck
+        if any(np.hypot(*(mid - m)) < 2 * w for m, w in taken):
+            continue
         t = np.linspace(0.05, 0.95, 19)[:, None]
         along = p + t * (s - p)
         if shapely.contains_xy(sea, along[:, 0], along[:, 1]).all():
             out.append((p, s, *members))
+            taken.append((mid, float(np.hypot(*(s - p)))))
     return out
 
 def _source(inputs):
