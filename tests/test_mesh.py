@@ -355,7 +355,8 @@ def test_thin_islands_are_judged_against_the_size_at_points_not_the_base_grid():
     assert not _islet_meshed(base)
     assert any(f["names"] == ["islet"] and f["kind"] == "land" and f["removed"]
                for f in base.removed)
-    nested = sea_geometry(coast, size, grid, size_at=lambda x, y: np.full(np.shape(x), 10.0))
+    nested = sea_geometry(coast, size, grid,
+                          mesh_size_at=lambda x, y: np.full(np.shape(x), 10.0))
     assert _islet_meshed(nested)
     assert not any("islet" in f["names"] for f in nested.removed)
     assert nested.islands_kept == 1

@@ -171,7 +171,7 @@ def _removed_summary(removed: list[dict], corner_angle) -> dict:
 
 def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
                  min_island_area: float | None = None, coarsen: float = 0.5,
-                 straits=(), corner_angle: float | None = CORNER_ANGLE, size_at=None,
+                 straits=(), corner_angle: float | None = CORNER_ANGLE, mesh_size_at=None,
                  keep=()) -> SeaGeometry:
     """The sea of the mesh domain, checked and coarsened.
 
@@ -196,11 +196,11 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         Features thinner than the local size and corners sharper than this (degrees) are
         removed before coarsening (:func:`rasterfield.coastclean.remove_thin_features`);
         None: no such treatment.
-    size_at : callable, optional
-        ``size_at(x, y) -> ndarray``: the size gmsh meshes with, against which features are
-        thin and islands small (default: ``size`` bilinearly; a nested build's finer levels,
-        :func:`rasterfield.nesting.composite`, hold sizes the base grid floors). Coarsening,
-        densifying and the coast's displacement use ``size``.
+    mesh_size_at : callable, optional
+        ``mesh_size_at(x, y) -> ndarray``: the size gmsh meshes with, against which features
+        are thin and islands small (default: ``size`` bilinearly; a nested build's finer
+        levels, :func:`rasterfield.nesting.composite`, hold sizes the base grid floors).
+        Coarsening, densifying and the coast's displacement use ``size``.
     keep : sequence of int
         Positions in ``coastlines`` of land never dropped as an island too small for the size
         (set members: a field was asked for them); ``islands_kept_as_members`` counts those
@@ -216,15 +216,15 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     sea_in = sea_polygons(coastlines, bounds)
     sea, removed = sea_in, []
 
-    def base_size_at(x, y):
+    def size_at(x, y):
         return bilinear(size, grid, x, y)
 
-    size_at = size_at or base_size_at
+    judge = mesh_size_at or size_at
     if corner_angle is not None:
-        sea, removed = remove_thin_features(sea_in, size_at, bounds, coastlines, straits,
+        sea, removed = remove_thin_features(sea_in, judge, bounds, coastlines, straits,
                                             corner_angle)
     polys, islands_kept, islands_dropped, lakes_dropped, members_kept = drop_small(
-        sea, size_at, bounds, min_island_area, _inside_points(coastlines, keep))
+        sea, judge, bounds, min_island_area, _inside_points(coastlines, keep))
     if not polys:
         raise GeometryError(f"the mesh domain {list(bounds)} holds no sea: only {lakes_dropped} "
                             "enclosed water bodies smaller than the minimum island area")
@@ -241,7 +241,7 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     left_out = shapely.symmetric_difference(sea_in, shapely.MultiPolygon(polys))
     geometry.moved = coast_moved(_coast_of(sea_in, bounds), _linestrings(
         [p.xy for p in pieces if p.kind == "coast"]) if any(p.kind == "coast" for p in pieces)
-        else shapely.LineString(), left_out, base_size_at, grid.resolution / 2)
+        else shapely.LineString(), left_out, size_at, grid.resolution / 2)
     return geometry
 
 

@@ -236,8 +236,8 @@ def narrowest_sections(crit: np.ndarray, grid: Grid, fc, inputs, sea, most: int,
     order, each at least two widths from those already taken; the section is the segment between
     the nearest points of the field's two coastlines to the cell. Sections that leave the sea
     (the two nearest points on either side of an island) are skipped, and so are sections whose
-    middle lies within two widths of the middle of one kept before (the same section again). ``windows``: the field's
-    criterion in nested refinement windows, ``(crit, grid, parent)`` as
+    middle lies within two widths of the middle of one kept before (the same section again).
+    ``windows``: the field's criterion in nested refinement windows, ``(crit, grid, parent)`` as
     :func:`rasterfield.nesting.read_levels` gives them; each cell is then taken from the
     finest level that holds it.
     """

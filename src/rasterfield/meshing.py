@@ -136,7 +136,7 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
                                 config.mesh.min_island_area, config.mesh.coarsen,
                                 straits=strait_sides(config, inputs),
                                 corner_angle=config.mesh.corner_angle or None,
-                                size_at=nested_size_at(src, built, size, grid),
+                                mesh_size_at=nested_size_at(src, built, size, grid),
                                 keep=set_members(inputs))
     for c in geometry.close[:5]:
         log.warning("coastlines %s and %s are %.4g apart at x=%.6g, y=%.6g, where the size is "
