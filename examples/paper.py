@@ -43,6 +43,8 @@ import datetime
 import json
 import logging
 import math
+import os
+import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -887,7 +889,8 @@ def summary(all_runs: dict, analysis: dict) -> list[str]:
     return out + [""]
 
 
-def results_markdown(all_runs: dict, analysis: dict, quick: bool, command: str) -> str:
+def results_markdown(all_runs: dict, analysis: dict, quick: bool, command: str,
+                     halo: dict | None = None) -> str:
     """RESULTS.md of a run: every number and every sentence comes from ``all_runs`` (params ->
     domain -> N -> run) and ``analysis`` (the tuned runs), so a run never carries prose about
     another."""
@@ -909,10 +912,66 @@ def results_markdown(all_runs: dict, analysis: dict, quick: bool, command: str) 
     lines += table2_section(all_runs)
     lines += table1_section(all_runs)
     lines += readings_section(all_runs, quick)
+    lines += halo_section(halo or {})
     if tuned:
         lines += tuned_sections(tuned, analysis, quick)
         lines += caveats(tuned)
     return "\n".join(lines) + "\n"
+
+
+HALO_N = 20
+"""The N of issue 10's before/after of the windows (:func:`halo_builds`)."""
+
+
+def halo_builds(all_runs: dict, out: Path, reuse: bool) -> dict:
+    """Issue 10's before and after on the paper's domains: each tuned N = 20 config built once
+    more, as a whole process, with the full halo (``RASTERFIELD_FULL_HALO=1``: every field on
+    the grid grown by the largest cut-off) into ``OUT/full-halo/<domain>``. Returns domain ->
+    (full-halo build.json, windowed build.json). Reused while the config is unchanged; with
+    ``reuse`` (``--report-only``) nothing runs."""
+    pairs = {}
+    for key, per_n in all_runs.get("tuned", {}).items():
+        after = per_n.get(HALO_N)
+        if after is None:
+            continue
+        folder = out / "full-halo" / key
+        config = Path(after["folder"]) / "config.toml"
+        done = folder / "build.json"
+        fresh = (done.is_file() and json.loads(done.read_text())["fingerprint"]
+                 == after["build"]["fingerprint"])
+        if not fresh and not reuse:
+            subprocess.run([sys.executable, "-m", "rasterfield.cli", "-q", "build", str(config),
+                            "--out", str(folder), "--no-figures"], check=True,
+                           stdout=subprocess.DEVNULL,
+                           env={**os.environ, "RASTERFIELD_FULL_HALO": "1"})
+            fresh = True
+        if fresh:
+            pairs[key] = (json.loads(done.read_text()), after["build"])
+    return pairs
+
+
+def halo_section(pairs: dict) -> list[str]:
+    """RESULTS.md's table of :func:`halo_builds`."""
+    if not pairs:
+        return []
+    out = [f"## Work cells: the full halo against per-field windows (tuned, N = {HALO_N})", "",
+           "| domain | grid cells | work cells, full halo | work cells, windows | largest array, "
+           "full halo / windows | build s, full halo / windows |",
+           "|---|---|---|---|---|---|"]
+    for key, (full, win) in pairs.items():
+        cells = win["cells"]
+        out.append(
+            f"| {DOMAINS[key].title} | {cells / 1e6:.1f} M | {full['work_cells'] / 1e6:.1f} M "
+            f"({full['work_cells'] / cells:.1f}x) | {win['work_cells'] / 1e6:.1f} M "
+            f"({win['work_cells'] / cells:.1f}x) | "
+            f"{full['work_cells_detail']['largest'] / cells:.2f}x / "
+            f"{win['work_cells_detail']['largest'] / cells:.2f}x | "
+            f"{full['total_s']:.1f} / {win['total_s']:.1f} |")
+    out += ["", "Work cells: the cells every distance transform of the base grid ran on, summed "
+            "(nested windows apart). Build s: `build.json`'s total of each build (both nest the "
+            "same windows); the full-halo build is the code as it ran before windows existed.",
+            ""]
+    return out
 
 
 def _cell(res: dict | None) -> str:
@@ -1200,7 +1259,8 @@ def main(argv=None) -> int:
     results = args.results if not args.quick or args.results != HERE / "RESULTS.md" \
         else out / "RESULTS.md"
     command = " ".join(["python examples/paper.py", *(argv if argv is not None else sys.argv[1:])])
-    _write_atomic(results, results_markdown(all_runs, analysis, args.quick, command))
+    halo = halo_builds(all_runs, out, reuse=args.report_only)
+    _write_atomic(results, results_markdown(all_runs, analysis, args.quick, command, halo))
     print(f"wrote {results} and figures in {folder}")
     return 0
 
