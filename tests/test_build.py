@@ -85,8 +85,9 @@ def test_build_writes_every_output_on_the_grid(tmp_path):
     report = build(cfg, tmp_path / "out")
     out = tmp_path / "out"
     for name in ("size.tif", "size.pos", "size.structured", "size.png", "build.json",
-                 "fields/channel.tif", "criteria/channel.tif"):
+                 "criteria/channel.tif"):
         assert (out / name).is_file(), name
+    assert not (out / "fields").exists()  # on request only
     size, grid = read_geotiff(out / "size.tif")
     with rasterio.open(out / "size.tif") as src:
         assert src.crs.to_epsg() == 32634 and src.dtypes == ("float32",)
@@ -98,6 +99,24 @@ def test_build_writes_every_output_on_the_grid(tmp_path):
     assert set(saved["timings_s"]) >= {"read coastlines", "write size.pos"}
     assert saved["pos"]["cells"] <= saved["pos"]["grid_cells"]
     assert report["coastlines"]["kept"] == 2
+
+
+def test_outputs_writes_what_is_asked_and_refuses_an_unknown_name_before_any_work(tmp_path):
+    cfg = channel_config(tmp_path)
+    out = tmp_path / "out"
+    report = build(cfg, out, outputs=["criteria", "fields"])
+    written = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    assert written == ["build.json", "criteria/channel.tif", "fields/channel.tif"]
+    assert sorted(report["manifest"]) == written[1:] and report["pos"] is None
+    # the field's size is its criterion through its ramp
+    fc = cfg.fields[0]
+    np.testing.assert_array_equal(
+        read_geotiff(out / "fields/channel.tif")[0],
+        ramp(read_geotiff(out / "criteria/channel.tif")[0], fc.f_min, fc.f_max, fc.size_min,
+             fc.size_max))
+    with pytest.raises(ValueError, match=r"outputs \['sizes.tif'\]: not build outputs"):
+        build(cfg, tmp_path / "other", outputs=["size.tif", "sizes.tif"])
+    assert not (tmp_path / "other").exists()
 
 
 def test_failed_build_leaves_no_partial_output(tmp_path, monkeypatch):

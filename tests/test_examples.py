@@ -123,7 +123,7 @@ def test_strait_width_matches_the_gap_between_its_coastlines(paper, quick):
             k = 1 + (((x0 + x1) / 2) ** 2 + ((y0 + y1) / 2) ** 2) / (4 * EARTH_RADIUS ** 2)
             h = inputs.grid.resolution / k
             for n in paper.NS[1:]:
-                field, _ = read_geotiff(quick / key / f"n{n}" / "fields" / f"{region.key}.tif")
+                field, _ = read_geotiff(quick / key / f"n{n}" / "criteria" / f"{region.key}.tif")
                 width = float(field.min()) * n
                 assert abs(width - gap.length / k) <= 1.42 * h + 1.0, (key, region.key, n)
 

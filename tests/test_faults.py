@@ -542,49 +542,49 @@ def immutable(path: Path, on: bool):
         path.chmod(0o555 if on else 0o755)
 
 
-def test_read_only_fields_folder_leaves_a_or_b_complete(scene):
+def test_read_only_criteria_folder_leaves_a_or_b_complete(scene):
     root, server, refs, _ = scene
     if os.geteuid() == 0 and shutil.which("chattr") is None:
         pytest.skip("root without chattr: no folder is read-only")
     out = fresh_out(root, refs, "A", "readonly")
-    fields = out / layout.FIELDS_DIR
-    immutable(fields, True)
+    folder = out / layout.CRITERIA_DIR
+    immutable(folder, True)
     try:
         rc, text = server.run("build", "B.toml", "--out", out.name)
         FIGURES["failed commits tried"] += 1
-        name = check(out, refs, f"build B over a read-only fields/: {text}")
+        name = check(out, refs, f"build B over a read-only criteria/: {text}")
         # the folders are exchanged whole, so only the removal of the old tree can fail
         assert (rc, name) in ((0, "B"), (2, "A")), text
         held = siblings(out)
     finally:
-        for p in [fields, *(out.parent / s / layout.FIELDS_DIR for s in siblings(out))]:
+        for p in [folder, *(out.parent / s / layout.CRITERIA_DIR for s in siblings(out))]:
             if p.is_dir():
                 immutable(p, False)
-    mesh_reuses(server, out, refs, name, "after the read-only fields/")
+    mesh_reuses(server, out, refs, name, "after the read-only criteria/")
     assert held == [] or "could not remove" in text, held
 
 
-def test_fields_replaced_by_a_file_then_restored_is_never_reused_as_b(scene):
-    """The issue's reproduction: build A, replace fields/ by a plain file, build B (refused or
-    done cleanly), restore A's fields/: ``mesh B`` must not reuse a folder that is not B."""
+def test_criteria_replaced_by_a_file_then_restored_is_never_reused_as_b(scene):
+    """The issue's reproduction: build A, replace criteria/ by a plain file, build B (refused or
+    done cleanly), restore A's criteria/: ``mesh B`` must not reuse a folder that is not B."""
     root, server, refs, _ = scene
-    out = fresh_out(root, refs, "A", "fieldsfile")
-    backup = root / "fields-of-A"
-    (out / layout.FIELDS_DIR).rename(backup)
-    (out / layout.FIELDS_DIR).write_text("not a folder")
+    out = fresh_out(root, refs, "A", "criteriafile")
+    backup = root / "criteria-of-A"
+    (out / layout.CRITERIA_DIR).rename(backup)
+    (out / layout.CRITERIA_DIR).write_text("not a folder")
     rc, text = server.run("build", "B.toml", "--out", out.name)
     FIGURES["failed commits tried"] += 1
     assert siblings(out) == [], text
     if rc == 0:
-        assert check(out, refs, f"build B over fields as a file: {text}") == "B"
+        assert check(out, refs, f"build B over criteria as a file: {text}") == "B"
     else:
-        assert rc == 2 and (out / layout.FIELDS_DIR).read_text() == "not a folder", text
-    fields = out / layout.FIELDS_DIR
-    if fields.is_dir():
-        shutil.rmtree(fields)
+        assert rc == 2 and (out / layout.CRITERIA_DIR).read_text() == "not a folder", text
+    folder = out / layout.CRITERIA_DIR
+    if folder.is_dir():
+        shutil.rmtree(folder)
     else:
-        fields.unlink()
-    backup.rename(fields)
+        folder.unlink()
+    backup.rename(folder)
     assert not meshing.reusable(out, refs["B"].config)[0]
     rc, text = server.run("mesh", "B.toml", "--out", out.name)
     report = json.loads((out / layout.MESH_JSON).read_text())

@@ -26,6 +26,7 @@ from rasterfield.grid import Box, Grid
 from rasterfield.io.geotiff import geotiff_stream, write_geotiff
 from rasterfield.io.pos import pos_stream, tile_quads
 from rasterfield.io.structured import read_structured, structured_stream, write_structured
+from rasterfield.layout import OUTPUTS
 from rasterfield.tiles import TileError, gradation_halo, tile_boxes
 
 from conftest import write_coast, write_config
@@ -89,8 +90,9 @@ def test_tiled_build_equals_one_process_build_where_coastlines_cross_seams(
         tmp_path, client, session, seed, grid):
     side = 16
     cfg, geoms = scene(tmp_path, seed, grid=grid)
-    one = rf.build(cfg, tmp_path / "one")
-    tiled = rf.build(cfg, tmp_path / "tiled", tiles=side, client=client)
+    # every output, fields/ too
+    one = rf.build(cfg, tmp_path / "one", outputs=OUTPUTS)
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=side, client=client, outputs=OUTPUTS)
     assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
     assert bool(one["nesting"]["windows"]) == (grid is GRID)
     # not vacuous: coastlines cross seams, and a field's window spans many tiles
@@ -157,8 +159,9 @@ def test_gradation_is_exact_across_seams_and_reaches_over_several_tiles(tmp_path
     cfg, _ = scene(tmp_path, 1, size={"gradation": rate}, grid=FLAT)
     grid = Grid.from_bounds(GRID["bounds"], RES, GRID["crs"])
     assert gradation_halo(cfg, grid) > 3 * side
-    one = rf.build(cfg, tmp_path / "one", plot=False)
-    tiled = rf.build(cfg, tmp_path / "tiled", tiles=side, client=client, plot=False)
+    one = rf.build(cfg, tmp_path / "one", plot=False, outputs=OUTPUTS)
+    tiled = rf.build(cfg, tmp_path / "tiled", tiles=side, client=client, plot=False,
+                     outputs=OUTPUTS)
     assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
     size, _ = read_tif(tmp_path / "tiled" / "size.tif")
     ungraded = np.min([read_tif(tmp_path / "tiled" / f"fields/{f.name}.tif")[0]

@@ -63,6 +63,10 @@ def _parser() -> argparse.ArgumentParser:
                         "cluster (pip install rasterfield[tiles])")
     p.add_argument("--no-figures", dest="figures", action="store_false",
                    help="leave out size.png (drawing it takes 0.3-1.5 s)")
+    p.add_argument("--outputs", metavar="NAMES",
+                   help="write only these, comma-separated, of: " + ", ".join(layout.OUTPUTS)
+                        + " (default: all but fields, each field's size, which is its "
+                          "criterion through its ramp)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=2,
                        help="with --tiles: worker processes of a local cluster (default 2)")
@@ -121,8 +125,10 @@ def main(argv=None) -> int:
         if args.command == "build":
             if args.scheduler and not args.tiles:
                 raise ValueError("--scheduler runs a tiled build: give --tiles SIZE too")
+            outputs = ([o.strip().rstrip("/") for o in args.outputs.split(",") if o.strip()]
+                       if args.outputs else None)
             return _build(args.config, args.out, args.pos_tolerance, args.tiles, args.workers,
-                          args.scheduler, args.figures)
+                          args.scheduler, args.figures, outputs)
         if args.command == "mesh":
             return _mesh(args.config, args.out, args.background, args.algorithm, args.window,
                          args.export, args.figures)
@@ -143,7 +149,7 @@ def main(argv=None) -> int:
 
 
 def _build(config_path, out, pos_tolerance, tiles=None, workers=2, scheduler=None,
-           figures=True) -> int:
+           figures=True, outputs=None) -> int:
     from rasterfield import build
 
     config = load_config(config_path)
@@ -154,10 +160,10 @@ def _build(config_path, out, pos_tolerance, tiles=None, workers=2, scheduler=Non
 
         with Client(scheduler) as client:
             report = build(config, out, pos_tolerance=pos_tolerance, tiles=tiles, client=client,
-                           plot=figures)
+                           plot=figures, outputs=outputs)
     else:
         report = build(config, out, pos_tolerance=pos_tolerance, tiles=tiles, workers=workers,
-                       plot=figures)
+                       plot=figures, outputs=outputs)
     print(summary(report))
     written = dict.fromkeys(f.split("/")[0] + ("/" if "/" in f else "")
                             for f in [*report["manifest"], layout.BUILD_JSON])

@@ -25,6 +25,24 @@ COMPARE_JSON = "compare.json"
 COMPARE_PNG = "compare.png"
 COMPARE_FILES = (COMPARE_JSON, COMPARE_PNG)
 
+OUTPUTS = (SIZE_TIF, SIZE_POS, SIZE_STRUCTURED, SIZE_PNG, CRITERIA_DIR, FIELDS_DIR)
+"""What a build can be asked to write (``--outputs``); build.json always. The nested windows'
+GeoTIFFs come with size.tif."""
+DEFAULT_OUTPUTS = (SIZE_TIF, SIZE_POS, SIZE_STRUCTURED, SIZE_PNG, CRITERIA_DIR)
+"""What a build writes unless told: every output but ``fields/`` (each field's size is its
+criterion through the field's ramp, both in build.json and criteria/: written on request)."""
+
+
+def outputs_of(outputs=None, plot: bool = True) -> frozenset:
+    """The outputs a build writes: ``outputs`` (names of :data:`OUTPUTS`; None:
+    :data:`DEFAULT_OUTPUTS`), without size.png unless ``plot``. ValueError naming an unknown
+    one."""
+    chosen = frozenset(DEFAULT_OUTPUTS if outputs is None else outputs)
+    unknown = sorted(chosen - set(OUTPUTS))
+    if unknown:
+        raise ValueError(f"outputs {unknown}: not build outputs; choose from {list(OUTPUTS)}")
+    return chosen - ({SIZE_PNG} if not plot else set())
+
 
 def field_tif(name: str) -> str:
     """A field's ramped size."""
@@ -47,12 +65,14 @@ def window_criterion_tif(level: int, index: int, name: str) -> str:
     return f"{WINDOWS_DIR}/level{level}_{index}/{name}.tif"
 
 
-def build_files(config, plot: bool = True) -> list[str]:
-    """Every file a build of ``config`` writes, but for the nested windows' (:func:`window_tif`),
-    whose number only the build knows."""
-    files = [SIZE_TIF, SIZE_POS, SIZE_STRUCTURED, BUILD_JSON]
-    files += [f(fc.name) for fc in config.fields for f in (field_tif, criterion_tif)]
-    return files + ([SIZE_PNG] if plot else [])
+def build_files(config, outputs=frozenset(DEFAULT_OUTPUTS)) -> list[str]:
+    """Every file a build of ``config`` writing ``outputs`` (:func:`outputs_of`) writes, but for
+    the nested windows' (:func:`window_tif`), whose number only the build knows."""
+    files = [f for f in (SIZE_TIF, SIZE_POS, SIZE_STRUCTURED, SIZE_PNG) if f in outputs]
+    for folder, name in ((FIELDS_DIR, field_tif), (CRITERIA_DIR, criterion_tif)):
+        if folder in outputs:
+            files += [name(fc.name) for fc in config.fields]
+    return files + [BUILD_JSON]
 
 
 def reuse_files(config) -> list[str]:

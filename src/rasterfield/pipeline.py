@@ -350,12 +350,15 @@ def _sample(a: np.ndarray, most: int = 4_000_000) -> np.ndarray:
     return a[::step, ::step]
 
 
-def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = True) -> dict:
-    """Compute the size field of ``config`` and write every output into ``out_dir``.
+def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = True,
+          outputs=None) -> dict:
+    """Compute the size field of ``config`` and write its outputs into ``out_dir``.
 
-    Outputs (:func:`rasterfield.layout.build_files`): ``size.tif``, ``fields/<name>.tif``,
-    ``criteria/<name>.tif``, ``size.pos`` (adaptive binary view), ``size.structured``,
-    ``size.png`` and ``build.json``. They are committed as one step
+    Outputs (:func:`rasterfield.layout.build_files`): ``outputs`` (names of
+    :data:`rasterfield.layout.OUTPUTS`; default :data:`rasterfield.layout.DEFAULT_OUTPUTS`:
+    ``size.tif``, ``criteria/<name>.tif``, ``size.pos`` (adaptive binary view),
+    ``size.structured``, ``size.png``; ``fields/<name>.tif`` on request), size.png only with
+    ``plot``, and ``build.json``. They are committed as one step
     (:func:`rasterfield.transaction.writing`): a reader sees the previous complete build or this
     one, the outputs of the previous build that this one does not write (and the mesh and
     compare files that depended on it) are removed, files rasterfield did not write stay, and a
@@ -366,8 +369,9 @@ def build(config: Config, out_dir, pos_tolerance: float = 0.01, plot: bool = Tru
     """
     from rasterfield.transaction import writing
 
+    outputs = layout.outputs_of(outputs, plot)  # refused before any work
     with writing(out_dir, owns=layout.is_build_output) as stage:
-        return write_build(config, stage, pos_tolerance, plot)
+        return write_build(config, stage, pos_tolerance, outputs=outputs)
 
 
 ISLAND_PASSES = 4
@@ -422,9 +426,10 @@ def settled_size_grid(config: Config, inputs: Inputs, timings: Timings, sink=Non
 
 
 def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
-                plot: bool = True) -> dict:
-    """Compute the size field and write every build output into ``folder`` (a staging folder:
-    no transaction here), ``build.json`` last with the manifest of the others."""
+                plot: bool = True, outputs=None) -> dict:
+    """Compute the size field and write the build's outputs (:func:`rasterfield.layout.
+    outputs_of` of ``outputs`` and ``plot``) into ``folder`` (a staging folder: no transaction
+    here), ``build.json`` last with the manifest of the others."""
     from rasterfield import nesting
     from rasterfield.io.geotiff import write_geotiff
     from rasterfield.io.pos import write_pos
@@ -433,6 +438,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     from rasterfield.transaction import manifest
 
     folder = Path(folder)
+    outputs = layout.outputs_of(outputs, plot)
     t_start = time.perf_counter()
     timings = Timings()
     inputs = prepare(config, timings)
@@ -443,28 +449,32 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         def sink(result: FieldResult):
             # the criterion beside, the size here: the field's grids are not held any longer
             name = result.config.name
-            beside.submit(f"write criterion {name!r}", write_geotiff,
-                          folder / layout.criterion_tif(name), result.criterion, grid,
-                          f"criterion {result.config.criterion}", land=land)
-            with timings.stage(f"write field {name!r}"):
-                write_geotiff(folder / layout.field_tif(name), result.size, grid, "size",
-                              land=land)
+            if layout.CRITERIA_DIR in outputs:
+                beside.submit(f"write criterion {name!r}", write_geotiff,
+                              folder / layout.criterion_tif(name), result.criterion, grid,
+                              f"criterion {result.config.criterion}", land=land)
+            if layout.FIELDS_DIR in outputs:
+                with timings.stage(f"write field {name!r}"):
+                    write_geotiff(folder / layout.field_tif(name), result.size, grid, "size",
+                                  land=land)
             beside.wait()
 
         result, inputs, islands = settled_size_grid(config, inputs, timings, sink)
         size = result.size
-        if plot:
+        if layout.SIZE_PNG in outputs:
             from rasterfield.plot import plot_size
 
             beside.submit("write size.png", plot_size, folder / layout.SIZE_PNG, size, grid,
                           inputs.coastlines, title=f"size field of {config.path.name}")
-        with timings.stage("write size.tif"):
-            write_geotiff(folder / layout.SIZE_TIF, size, grid, "size", land=land)
-        with timings.stage("write size.structured"):
-            write_structured(folder / layout.SIZE_STRUCTURED, size, grid)
+        if layout.SIZE_TIF in outputs:
+            with timings.stage("write size.tif"):
+                write_geotiff(folder / layout.SIZE_TIF, size, grid, "size", land=land)
+        if layout.SIZE_STRUCTURED in outputs:
+            with timings.stage("write size.structured"):
+                write_structured(folder / layout.SIZE_STRUCTURED, size, grid)
         windows = result.windows
         window_files = []
-        for k, w in enumerate(windows):
+        for k, w in enumerate(windows if layout.SIZE_TIF in outputs else []):
             window_files.append(layout.window_tif(w.level, k))
             with timings.stage("write nested windows"):
                 write_geotiff(folder / window_files[-1], w.size, w.grid,
@@ -473,14 +483,18 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
                     window_files.append(layout.window_criterion_tif(w.level, k, name))
                     write_geotiff(folder / window_files[-1], crit, w.grid,
                                   f"criterion of {name} (level {w.level})")
-        with timings.stage("write size.pos"):
-            if windows:
-                from rasterfield.io.pos import write_nested_pos
+        pos = None
+        if layout.SIZE_POS in outputs:
+            with timings.stage("write size.pos"):
+                if windows:
+                    from rasterfield.io.pos import write_nested_pos
 
-                pos = write_nested_pos(folder / layout.SIZE_POS,
-                                       _pos_levels(size, grid, windows), tolerance=pos_tolerance)
-            else:
-                pos = write_pos(folder / layout.SIZE_POS, size, grid, tolerance=pos_tolerance)
+                    pos = write_nested_pos(folder / layout.SIZE_POS,
+                                           _pos_levels(size, grid, windows),
+                                           tolerance=pos_tolerance)
+                else:
+                    pos = write_pos(folder / layout.SIZE_POS, size, grid,
+                                    tolerance=pos_tolerance)
     report = {
         "config": str(config.path),
         "fingerprint": config.fingerprint(),
@@ -507,7 +521,11 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         "peak_memory_bytes": peak_memory(),
     }
     report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / grid.size
-    written = [f for f in layout.build_files(config, plot) if f != layout.BUILD_JSON]
+    report["outputs"] = sorted(outputs)
+    if layout.SIZE_TIF not in outputs:  # the windows' GeoTIFFs come with size.tif
+        for w in report["nesting"]["windows"]:
+            del w["size"], w["criteria"]
+    written = [f for f in layout.build_files(config, outputs) if f != layout.BUILD_JSON]
     written += window_files
     report["manifest"] = manifest(folder, written)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))

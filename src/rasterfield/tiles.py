@@ -110,9 +110,6 @@ log = logging.getLogger(__name__)
 # lets a source beyond it tie with one inside.
 _GRADATION_SLACK = 2
 
-OUTPUTS = (layout.SIZE_TIF, layout.SIZE_STRUCTURED, layout.SIZE_POS, layout.SIZE_PNG,
-           layout.FIELDS_DIR, layout.CRITERIA_DIR)
-"""What :func:`write_tiled_build` can be asked to write (``outputs=``); build.json always."""
 
 # Cells of the median sample, as the one-process build takes it (pipeline._sample).
 _SAMPLE_CELLS = 4_000_000
@@ -244,7 +241,7 @@ class TileTask:
     pos_tolerance: float = 0.01
     sample_step: int = 1
     plot_step: int = 0  # block of the size.png minimum, 0: no plot
-    outputs: frozenset = frozenset(OUTPUTS)  # what the client writes: the rest is not sent
+    outputs: frozenset = frozenset(layout.OUTPUTS)  # what the client writes: the rest is not sent
     write: bool = True  # return the tile's outputs
     vertices: tuple | None = None  # (x, y, candidate) of the island vertices read here
     nest: bool = False  # return the under-resolved clusters and the active blocks
@@ -510,15 +507,16 @@ def _peak() -> int:
 
 
 def build(config: Config, out_dir, tiles: int, client=None, workers: int = 2,
-          pos_tolerance: float = 0.01, plot: bool = True) -> dict:
+          pos_tolerance: float = 0.01, plot: bool = True, outputs=None) -> dict:
     """:func:`rasterfield.pipeline.build` tile by tile on a dask.distributed cluster: ``client``,
     or a LocalCluster of ``workers`` processes (:func:`write_tiled_build`), with the same
     outputs and the same one-step commit."""
     from rasterfield.transaction import writing
 
+    outputs = layout.outputs_of(outputs, plot)  # refused before any work
     with writing(out_dir, owns=layout.is_build_output) as stage:
         return write_tiled_build(config, stage, tiles, client=client, workers=workers,
-                                 pos_tolerance=pos_tolerance, plot=plot)
+                                 pos_tolerance=pos_tolerance, outputs=outputs)
 
 
 def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: int = 2,
@@ -547,8 +545,9 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         Write size.png (the minimum of the same blocks the one-process plot shows; left out,
         with a note in the report, when the tile side is not a multiple of that block).
     outputs : iterable of str, optional
-        Write only these of :data:`OUTPUTS` (file names, ``"fields"``, ``"criteria"``), when
-        the disk or the time is the limit; default all (``plot`` still decides size.png; the
+        Write only these of :data:`rasterfield.layout.OUTPUTS` (file names, ``"fields"``,
+        ``"criteria"``), when the disk or the time is the limit; default
+        :data:`rasterfield.layout.DEFAULT_OUTPUTS` (``plot`` still decides size.png; the
         nested windows' GeoTIFFs come with size.tif). The manifest lists what was written; a
         build without size.pos, size.structured or the criteria is not one ``mesh`` reuses.
 
@@ -568,11 +567,8 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
 
     folder = Path(folder)
     t_start = time.perf_counter()
-    outputs = frozenset(OUTPUTS if outputs is None else outputs)
-    unknown = sorted(outputs - set(OUTPUTS))
-    if unknown:
-        raise ValueError(f"outputs {unknown}: not build outputs; choose from {list(OUTPUTS)}")
-    plot = plot and layout.SIZE_PNG in outputs
+    outputs = layout.outputs_of(outputs, plot)
+    plot = layout.SIZE_PNG in outputs
     timings = Timings()
     grid = grid_of(config.grid)
     boxes = tile_boxes(grid, tiles)
@@ -678,8 +674,7 @@ def write_tiled_build(config: Config, folder, tiles: int, client=None, workers: 
         "peak_memory_bytes": peak_memory(),
     }
     report["peak_memory_bytes_per_cell"] = report["peak_memory_bytes"] / grid.size
-    written = [f for f in layout.build_files(config, plot) if f != layout.BUILD_JSON
-               and (f in outputs or f.split("/")[0] in outputs)]
+    written = [f for f in layout.build_files(config, outputs) if f != layout.BUILD_JSON]
     report["manifest"] = manifest(folder, written + window_files)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
