@@ -409,3 +409,168 @@ def format_report(report: dict) -> str:
                      f"{x['fields_left_out'] or 'none'}")
     lines += format_timings(report)
     return "\n".join(lines)
+
+
+def sliver_sites(xy: np.ndarray, triangles: np.ndarray, coast_edges: np.ndarray,
+                 coast_curve: np.ndarray, open_edges: np.ndarray, size_at, coast_in=None,
+                 removed=(), balls=(), threshold: float | None = None) -> list[dict]:
+    """Where every triangle below the sliver threshold sits, and what is near it: the
+    diagnostic of issue 13 (``scripts/slivers.py`` runs it on a mesh folder).
+
+    Parameters
+    ----------
+    xy, triangles
+        The mesh (CRS units).
+    coast_edges : ndarray of int (k, 2)
+        Node pairs of the coast's 1D elements, in order along each curve.
+    coast_curve : ndarray of int (k,)
+        The curve (gmsh tag, or any id) of each coast edge.
+    open_edges : ndarray of int (j, 2)
+        Node pairs of the open boundary's (domain edge's) 1D elements.
+    size_at : callable
+        ``size_at(x, y) -> ndarray``: the size gmsh meshed with (CRS units).
+    coast_in : shapely geometry, optional
+        The coast as read: how far the meshed coast lies from it there.
+    removed : sequence of dict
+        Removed features (:func:`rasterfield.coastclean.remove_thin_features`), ``x``, ``y``,
+        ``kind``: the nearest is named.
+    balls : sequence of dict
+        The 1D mesh's refinement balls (``boundary_refinement`` places): whether it lies in one.
+    threshold : float, optional
+        gamma below which a triangle is listed (default
+        :data:`rasterfield.quality.SLIVER_GAMMA`).
+
+    Returns
+    -------
+    list of dict
+        Lowest gamma first: ``x``, ``y`` (centroid), ``gamma``, ``smallest_angle_deg``,
+        ``size`` (at the centroid), ``edges_over_size`` (shortest and longest edge over the
+        size), ``coast_nodes``, ``open_nodes`` (nodes on each boundary), ``junction`` (a node
+        where the coast meets the domain edge), ``sea_angle_deg`` (the smallest angle of the
+        sea at its boundary nodes: the sum of the triangle angles there), ``across`` (distance
+        from the centroid to the nearest coast edge that is not the triangle's own stretch of
+        coast, over the size: below 1 the triangle fills a gap narrower than the size),
+        ``size_ratio`` (largest over smallest size at its nodes), ``in_ball``, ``coast_off``
+        (largest distance of its coast nodes from the coast as read, over the size),
+        ``nearest_removed`` (kind and distance over the size) and ``cause``, a first guess
+        from these numbers.
+    """
+    from rasterfield.quality import SLIVER_GAMMA, triangle_angles, triangle_gamma
+
+    threshold = SLIVER_GAMMA if threshold is None else threshold
+    xy = np.asarray(xy, np.float64)
+    triangles = np.asarray(triangles)
+    gamma = triangle_gamma(xy, triangles)
+    bad = np.flatnonzero(gamma < threshold)
+    bad = bad[np.argsort(gamma[bad], kind="stable")]
+    if not len(bad):
+        return []
+    angles = triangle_angles(xy, triangles)
+    sea_angle = np.zeros(len(xy))
+    np.add.at(sea_angle, triangles.ravel(), angles.ravel())
+    on_coast = np.zeros(len(xy), bool)
+    on_coast[np.asarray(coast_edges).ravel()] = True
+    on_open = np.zeros(len(xy), bool)
+    on_open[np.asarray(open_edges).ravel()] = True
+    coast_lines = shapely.linestrings(xy[coast_edges]) if len(coast_edges) else None
+    tree = shapely.STRtree(coast_lines) if coast_lines is not None else None
+    arc = _curve_arc(xy, coast_edges, coast_curve)
+    removed_xy = np.array([[f["x"], f["y"]] for f in removed]).reshape(-1, 2)
+    out = []
+    for k in bad:
+        t = triangles[k]
+        p = xy[t]
+        c = p.mean(axis=0)
+        s = float(size_at(np.array([c[0]]), np.array([c[1]]))[0])
+        s_nodes = size_at(p[:, 0], p[:, 1])
+        lengths = np.hypot(*(p[[1, 2, 0]] - p).T)
+        boundary = t[on_coast[t] | on_open[t]]
+        site = {
+            "x": float(c[0]), "y": float(c[1]), "gamma": float(gamma[k]),
+            "smallest_angle_deg": float(angles[k].min()), "size": s,
+            "edges_over_size": [float(lengths.min() / s), float(lengths.max() / s)],
+            "coast_nodes": int(on_coast[t].sum()), "open_nodes": int(on_open[t].sum()),
+            "junction": bool((on_coast[t] & on_open[t]).any()),
+            "sea_angle_deg": float(sea_angle[boundary].min()) if len(boundary) else None,
+            "across": _across(c, t, tree, coast_edges, coast_curve, arc, s, xy),
+            "size_ratio": float(s_nodes.max() / s_nodes.min()),
+            "in_ball": any(np.hypot(c[0] - b["x"], c[1] - b["y"]) <= 2 * b["radius"]
+                           for b in balls),
+            "coast_off": None, "nearest_removed": None,
+        }
+        coast_nodes = t[on_coast[t]]
+        if coast_in is not None and len(coast_nodes):
+            site["coast_off"] = float(max(shapely.distance(shapely.points(xy[coast_nodes]),
+                                                           coast_in)) / s)
+        if len(removed_xy):
+            d = np.hypot(*(removed_xy - c).T)
+            j = int(np.argmin(d))
+            site["nearest_removed"] = {"kind": removed[j]["kind"], "distance": float(d[j] / s),
+                                       "removed": bool(removed[j]["removed"])}
+        site["cause"] = _sliver_cause(site)
+        out.append(site)
+    return out
+
+
+def _curve_arc(xy, edges, curve) -> np.ndarray:
+    """Arc length along its curve at the start of every coast edge (edges in curve order)."""
+    if not len(edges):
+        return np.empty(0)
+    length = np.hypot(*(xy[edges[:, 1]] - xy[edges[:, 0]]).T)
+    arc = np.cumsum(length) - length
+    first = np.flatnonzero(np.r_[True, curve[1:] != curve[:-1]])
+    start = np.repeat(arc[first], np.diff(np.r_[first, len(edges)]))
+    return arc - start
+
+
+def _across(c, t, tree, edges, curve, arc, s, xy) -> float | None:
+    """The narrowest gap between two stretches of coast at a triangle, over s: from its
+    centroid to the nearest coast edge within 3 s that is not the triangle's own stretch
+    (another curve, or farther along its curve than twice as far across plus 2 s), and between
+    two of its own coast nodes on different stretches (a triangle across a neck)."""
+    if tree is None:
+        return None
+    gaps = []
+    own = np.flatnonzero(np.isin(edges, t).any(axis=1))
+    near = tree.query(shapely.Point(c), predicate="dwithin", distance=3 * s)
+    if len(near):
+        d = shapely.distance(shapely.Point(c), tree.geometries[near])
+        other = np.ones(len(near), bool)
+        for j in own:
+            # (a closed curve's far side the other way round is not handled: a sliver's own
+            # stretch is short against its curve)
+            other &= (curve[near] != curve[j]) | (np.abs(arc[near] - arc[j]) > 2 * d + 2 * s)
+        gaps += list(d[other])
+    # an edge per node of the triangle: two nodes on different stretches of coast
+    first = {}
+    for j in own:
+        for n in edges[j]:
+            if n in t and n not in first:
+                first[n] = j
+    nodes = list(first)
+    for i, a in enumerate(nodes):
+        for b in nodes[i + 1:]:
+            ja, jb = first[a], first[b]
+            d = float(np.hypot(*(xy[a] - xy[b])))
+            if curve[ja] != curve[jb] or abs(arc[ja] - arc[jb]) > 2 * d + 2 * s:
+                gaps.append(d)
+    return float(min(gaps) / s) if gaps else None
+
+
+def _sliver_cause(site: dict) -> str:
+    """A first guess at what made a sliver, from :func:`sliver_sites`'s numbers."""
+    if site["junction"]:
+        return "coast meets the domain edge"
+    if site["sea_angle_deg"] is not None and site["sea_angle_deg"] < 45:
+        return "sharp corner of the sea"
+    if site["across"] is not None and site["across"] < 1:
+        return "gap narrower than the size"
+    if site["in_ball"]:
+        return "1D refinement ball"
+    if site["size_ratio"] > 2:
+        return "size jump"
+    if site["open_nodes"]:
+        return "domain edge"
+    if site["coast_nodes"]:
+        return "coast (other)"
+    return "interior"
