@@ -64,6 +64,15 @@ above size_min."""
 NOISE = 0.02
 """Parts thinner than this times the radius are the buffer's own rounding, not features."""
 
+NECK_QUAD_SEGS = 4
+"""Segments per quarter circle of the round opening that finds necks (:func:`_necks`)."""
+
+HAIRLINE_RADII = (0.01, 0.1)
+"""Radii below the first (half the smallest size on the coast), as fractions of it. A feature
+thinner than NOISE times a radius is taken for rounding at that radius, so without them a fjord
+25 m wide under a size of 4 km (GSHHS l, lon -109.8, lat 72.5) was seen at no radius; each radius
+r sees widths from 2 NOISE r to 2 r, so these two see down to 0.0004 of the first radius."""
+
 
 def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
                          corner_angle: float = CORNER_ANGLE) -> tuple[shapely.Geometry, list]:
@@ -111,7 +120,9 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     found = []
     lo, top = float(np.min(coast_size)) / 2, float(np.max(coast_size)) / 2
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
-    for r in np.append(lo * RADIUS_STEP ** np.arange(steps), top):
+    radii = np.concatenate([lo * np.array(HAIRLINE_RADII), lo * RADIUS_STEP ** np.arange(steps),
+                            [top]])
+    for r in radii:
         for kind in ("water", "land"):
             sea, parts = _treat(sea, float(r), kind, mitre, box, size_at, tree, protected,
                                 coastlines)
@@ -123,9 +134,15 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
 def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
     """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed."""
     join = {"join_style": "mitre", "mitre_limit": mitre}
+    edge = _segments(shapely.boundary(sea))
+    edge_tree = shapely.STRtree(edge)
     if kind == "water":
-        morphed = _valid(shapely.buffer(shapely.buffer(sea, -r, **join), r, **join))
+        eroded = shapely.buffer(sea, -r, **join)
+        morphed = _valid(shapely.buffer(eroded, r, **join))
         changed = _overlay(shapely.difference, sea, morphed, r)
+        necks = _necks(sea, eroded, r, edge_tree)
+        if len(necks):
+            changed = shapely.union_all([changed, *necks])
     else:
         # beyond the domain edge counts as land, as for the opening: a corner of water filled
         # at the edge by the opening is then no spike of land for the closing to reopen
@@ -146,8 +163,6 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
     # a feature as wide as its own size is one a mesh resolves
     small = 2 * r <= smallest * (1 + 1e-9)
     parts, rep, smallest = parts[small], rep[small], smallest[small]
-    edge = _segments(shapely.boundary(sea))
-    edge_tree = shapely.STRtree(edge)
     out, accept = [], []
     for part, p, s in zip(parts, rep, smallest):
         touched = _touched(part, tree, r)
@@ -184,6 +199,18 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
     return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out
 
 
+def _necks(sea, eroded, r, edge_tree) -> np.ndarray:
+    """Necks of water narrower than 2 r: the parts that the opening with round joins removes
+    and that are cut in two or more places. A mitred opening gives back a neck whose two sides
+    are wedges pointing at it (each wedge's tip regrows with its mitre: the mouth of a bay of
+    GSHHS i at lon 26.54, lat 39.01, 290 m wide under a size of 1.5 km); round joins regrow
+    no tip, but cut every corner, so only what they cut twice is taken."""
+    rounded = _valid(shapely.buffer(eroded, r, quad_segs=NECK_QUAD_SEGS))
+    parts = _features(_overlay(shapely.difference, sea, rounded, r), r)
+    keep = [part for part in parts if _runs(~_old_coast(part, edge_tree, r)[0]) >= 2]
+    return np.array(keep, dtype=object)
+
+
 def _valid(polygons):
     """A buffer's output made valid: mitred buffers can cross themselves (one did on GSHHS c
     Indonesia at r = 6.3 km)."""
@@ -208,10 +235,16 @@ def _features(changed, r) -> np.ndarray:
     """The parts of an opening's or closing's change that are features, not scraps of the
     buffer's rounding along the coast (thinner than NOISE * r)."""
     parts = shapely.get_parts(changed)
-    parts = parts[shapely.area(parts) > 0]
-    # a part's mean thickness is about 2 area / perimeter: a cheap first sieve
-    parts = parts[2 * shapely.area(parts) > NOISE * r * shapely.length(parts)]
-    return parts[~shapely.is_empty(shapely.buffer(parts, -NOISE * r / 2))]
+    # a feature holds a disc of NOISE * r: a cheap first sieve
+    parts = parts[shapely.area(parts) > (NOISE * r) ** 2]
+    # Each part opened by NOISE * r / 2 and split again: a strip of rounding can hang on a
+    # feature (one 40 km long on a fjord of GSHHS l at lon -87.5, lat 76.6, r = 2 km, whose mean
+    # thickness it made look like a scrap's, and the fjord was kept)
+    sharp = {"join_style": "mitre", "mitre_limit": 100.0}
+    opened = shapely.buffer(shapely.buffer(parts, -NOISE * r / 2, **sharp), NOISE * r / 2,
+                            **sharp)
+    parts = shapely.get_parts(opened)
+    return parts[shapely.area(parts) > (NOISE * r) ** 2]
 
 
 def _touched(part, tree, r) -> set:

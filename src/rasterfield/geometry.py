@@ -215,7 +215,7 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
                             "enclosed water bodies smaller than the minimum island area")
     pieces, surfaces = split_rings(polys, bounds)
     _name_pieces(pieces, coastlines, bounds)
-    repaired = coarsen_pieces(pieces, surfaces, size, grid, coarsen)
+    repaired = coarsen_pieces(pieces, surfaces, size, grid, coarsen, corner_angle)
     added = densify_pieces(pieces, size, grid)
     geometry = SeaGeometry(bounds, pieces, surfaces, islands_kept, islands_dropped, lakes_dropped,
                            min_island_area, coarsen, repaired, added, corner_angle=corner_angle,
@@ -578,9 +578,16 @@ def _spacing(points, owner, arc, segments, curves: _Curves, tree, size, grid) ->
     return np.maximum(np.minimum(s, gap / 2), grid.resolution / 10)
 
 
-def coarsen_pieces(pieces, surfaces, size, grid, coarsen: float) -> list[str]:
+def coarsen_pieces(pieces, surfaces, size, grid, coarsen: float,
+                   corner_angle: float | None = None) -> list[str]:
     """Coarsen every coast piece in place; rings that then cross or touch are redone with less
     coarsening (see _COARSEN_RETRIES). Returns the names of the coastlines so repaired.
+
+    ``corner_angle``: where the coarsening makes a corner of the sea sharper than this
+    (degrees), the points it dropped on either side come back (:func:`_keep_corners`): one
+    kept point closer than the size to a corner cut before coarsening is dropped, and the cut
+    corner turned back into a sharp one (the tip of a fjord of GSHHS l, bevelled 1.5 km wide
+    under a size of 4 km, came back a 17 degree corner, with a sliver in it).
 
     Raises GeometryError naming the coastlines and the place when rings cross or touch even as
     read.
@@ -597,9 +604,14 @@ def coarsen_pieces(pieces, surfaces, size, grid, coarsen: float) -> list[str]:
     factor = np.where(coast, coarsen, 0.0)
     todo = np.flatnonzero(coast & (factor > 0))
     level = np.zeros(len(pieces), np.int64)
+    masks = [np.ones(len(p), bool) for p in original]
     while True:
         for k in todo:
-            pieces[k].xy = original[k][coarsen_line(original[k], factor[k] * gamma0[k])]
+            masks[k] = coarsen_line(original[k], factor[k] * gamma0[k])
+        if corner_angle is not None:
+            _keep_corners(original, masks, coast, surfaces, corner_angle)
+        for k in np.flatnonzero(coast):
+            pieces[k].xy = original[k][masks[k]]
         bad, where = _bad_rings([_join([pieces[k].xy for k in surfaces[s][r]]) for s, r in rings])
         if not bad.size:
             break
@@ -615,6 +627,88 @@ def coarsen_pieces(pieces, surfaces, size, grid, coarsen: float) -> list[str]:
                                                                        len(_COARSEN_RETRIES) - 1)]
     repaired = np.flatnonzero(coast & (level > 0))
     return sorted({n for k in repaired for n in pieces[k].names})
+
+
+_CORNER_PASSES = 8
+"""Times :func:`_keep_corners` looks again (each pass brings back the points around the
+corners it found, which can leave a sharp corner next to them)."""
+
+
+def _keep_corners(original, masks, coast, surfaces, corner_angle: float) -> None:
+    """Where the coarsened rings have a corner of the sea sharper than ``corner_angle`` that
+    the ring as read does not have there, keep again every point between the kept neighbours
+    of that corner (``masks`` changed in place; only coast pieces)."""
+    for _ in range(_CORNER_PASSES):
+        changed = False
+        for rings in surfaces:
+            for r, ring in enumerate(rings):
+                piece, index, xy = _ring_points(ring, original, masks)
+                if len(xy) < 3:
+                    continue
+                angle = _sea_angles(xy, exterior=r == 0)
+                for j in np.flatnonzero(angle < corner_angle):
+                    k, i = piece[j], index[j]
+                    if _sea_angle_as_read(original[k], i, xy, j, r == 0) < corner_angle:
+                        continue  # sharp as read (no treatment, or the treatment left it)
+                    changed |= _restore_around(piece, index, j, original, masks, coast)
+        if not changed:
+            return
+
+
+def _ring_points(ring, original, masks):
+    """The kept points of a ring, in order, as (piece, index in its original points, xy), each
+    junction once."""
+    kept = [np.flatnonzero(masks[k])[:-1] for k in ring]
+    piece = np.repeat(np.asarray(ring), [len(i) for i in kept])
+    return (piece, np.concatenate(kept),
+            np.vstack([original[k][i] for k, i in zip(ring, kept)]))
+
+
+def _sea_angles(xy: np.ndarray, exterior: bool) -> np.ndarray:
+    """Interior angle of the sea (degrees) at every point of a closed ring given without its
+    last point repeated: the sea lies inside an exterior ring, outside a hole."""
+    sea_left = (_signed_area(xy) > 0) == exterior
+    return _corner_angles(np.roll(xy, 1, axis=0), xy, np.roll(xy, -1, axis=0), sea_left)
+
+
+def _corner_angles(prev, at, nxt, sea_left: bool) -> np.ndarray:
+    """The sea's angle (degrees) at points ``at`` between their neighbours ``prev`` and ``nxt``
+    along a ring with the sea on its left (``sea_left``) or right."""
+    u, v = nxt - at, prev - at
+    # with the sea on the left, its angle runs counterclockwise from u to v
+    turn = np.arctan2(v[..., 1], v[..., 0]) - np.arctan2(u[..., 1], u[..., 0])
+    angle = np.degrees(np.mod(turn, 2 * np.pi))
+    return angle if sea_left else 360.0 - angle
+
+
+def _signed_area(xy: np.ndarray) -> float:
+    x, y = xy[:, 0], xy[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _sea_angle_as_read(points, i, ring_xy, j, exterior) -> float:
+    """The sea's angle at point ``i`` of a piece between its own neighbours as read (the ring's
+    kept neighbours where ``i`` is an end of the piece), to tell a corner the coarsening made
+    from one that was there; ``ring_xy``, the kept ring, of which it is point ``j``."""
+    prev = points[i - 1] if i > 0 else ring_xy[j - 1]
+    nxt = points[i + 1] if i + 1 < len(points) else ring_xy[(j + 1) % len(ring_xy)]
+    sea_left = (_signed_area(ring_xy) > 0) == exterior
+    return float(_corner_angles(prev, points[i], nxt, sea_left))
+
+
+def _restore_around(piece, index, j, original, masks, coast) -> bool:
+    """Keep every point of the piece between the kept points before and after ring point j;
+    True if any came back."""
+    n = len(piece)
+    k = piece[j]
+    if not coast[k]:
+        return False
+    lo = index[j - 1] if piece[j - 1] == k and index[j - 1] < index[j] else 0
+    nj = (j + 1) % n
+    hi = index[nj] if piece[nj] == k and index[nj] > index[j] else len(masks[k]) - 1
+    before = int(masks[k][lo:hi + 1].sum())
+    masks[k][lo:hi + 1] = True
+    return int(masks[k][lo:hi + 1].sum()) > before
 
 
 def _bad_rings(rings) -> tuple[np.ndarray, str]:
