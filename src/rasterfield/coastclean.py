@@ -56,6 +56,9 @@ RADIUS_STEP = 2 ** 0.5
 a feature narrower than s is removed if it is narrower than s / sqrt(2), and narrower than s
 where s is the largest size on the coast (each radius costs four buffers of the whole sea)."""
 
+RADIUS_SLACK = 1e-3
+"""The radii are half the sizes on the coast less this fraction."""
+
 STRAIT_SLACK = 1.5
 """Water between a strait's sides is kept where the size is at most this times the field's
 size_min: the size grid is bilinear between cells, so a narrow strait's size can sit a little
@@ -118,7 +121,11 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     protected = [(set(np.asarray(a).tolist()), set(np.asarray(b).tolist()), float(s))
                  for a, b, s in straits]
     found = []
-    lo, top = float(np.min(coast_size)) / 2, float(np.max(coast_size)) / 2
+    # (a hair below half the sizes: a part's smallest size, at its cut lines too, can be
+    # below the coast's, and a channel under a size_min of 4 km all along was refused at
+    # r = 2000.04 m, half the smallest size on the coast's points)
+    lo, top = (float(np.min(coast_size)) / 2 * (1 - RADIUS_SLACK),
+               float(np.max(coast_size)) / 2 * (1 - RADIUS_SLACK))
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
     radii = np.concatenate([lo * np.array(HAIRLINE_RADII), lo * RADIUS_STEP ** np.arange(steps),
                             [top]])
@@ -304,7 +311,7 @@ def strait_sides(config, inputs) -> list[tuple[np.ndarray, np.ndarray, float]]:
             if criteria.of(f).is_width for a, b in criteria.of(f).shores(f, inputs.sets)]
 
 
-def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
+def coast_moved(before, after, removed, size_at, spacing: float, cut=None) -> dict:
     """How far the coast moved between two versions, outside removed features: the Hausdorff
     distance between the two coasts, relative to the local size.
 
@@ -313,12 +320,16 @@ def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
     before, after : shapely geometry
         The coast as read and the coast meshed (lines, CRS units).
     removed : shapely geometry or None
-        The removed features (polygons): points of either coast within them (the cut lines of
-        the new coast run along their edges) are left out.
+        The removed features (polygons): points of the coast as read within them are left out.
     size_at : callable
         ``size_at(x, y) -> ndarray``, the size field (CRS units).
     spacing : float
         Both coasts are sampled at least this finely (CRS units).
+    cut : shapely geometry, optional
+        The coast after the features were removed, before coarsening (lines): where a feature
+        went, the meshed coast follows its cut line, which is no coast as read; each point of
+        the meshed coast is measured to the nearer of the two. Without it, points of the
+        meshed coast within ``removed`` are left out.
 
     Returns
     -------
@@ -328,10 +339,10 @@ def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
         many were compared).
     """
     worst = {"max_relative": 0.0, "max": 0.0, "x": None, "y": None, "points": 0}
-    for a, b in ((before, after), (after, before)):
+    for a, b, extra in ((before, after, None), (after, before, cut)):
         xy = shapely.get_coordinates(shapely.segmentize(a, spacing))
         pts = shapely.points(xy)
-        if removed is not None and not removed.is_empty:
+        if removed is not None and not removed.is_empty and (a is before or cut is None):
             # an index over the removed parts: one dwithin against the whole multipolygon per
             # point took 3.8 s on the demo
             hit, _ = shapely.STRtree(shapely.get_parts(removed)).query(
@@ -342,6 +353,8 @@ def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
         if not len(xy):
             continue
         segments = _segments(b)
+        if extra is not None and not extra.is_empty:
+            segments = np.concatenate([segments, _segments(extra)])
         tree = shapely.STRtree(segments)
         _, d = tree.query_nearest(pts, return_distance=True, all_matches=False)
         rel = d / size_at(xy[:, 0], xy[:, 1])

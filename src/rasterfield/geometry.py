@@ -226,7 +226,8 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     left_out = shapely.symmetric_difference(sea_in, shapely.MultiPolygon(polys))
     geometry.moved = coast_moved(_coast_of(sea_in, bounds), _linestrings(
         [p.xy for p in pieces if p.kind == "coast"]) if any(p.kind == "coast" for p in pieces)
-        else shapely.LineString(), left_out, size_at, grid.resolution / 2)
+        else shapely.LineString(), left_out, size_at, grid.resolution / 2,
+        cut=_coast_of(sea, bounds) if removed else None)
     return geometry
 
 
