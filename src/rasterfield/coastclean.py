@@ -70,6 +70,17 @@ NOISE = 0.02
 NECK_QUAD_SEGS = 4
 """Segments per quarter circle of the round opening that finds necks (:func:`_necks`)."""
 
+BAND_MARGIN = 6.0
+"""Each radius r treats the sea within this times r of the coast where the size is at least
+2 r (:func:`_band_window`), in tiles of BAND_TILE r; where that is more than BAND_FRACTION of
+the coast's points, the whole sea."""
+
+BAND_TILE = 8.0
+BAND_FRACTION = 0.5
+
+REPEATS = 2
+"""Times the opening and closing of a radius are redone around what the other one removed."""
+
 HAIRLINE_RADII = (0.01, 0.1)
 """Radii below the first (half the smallest size on the coast), as fractions of it. A feature
 thinner than NOISE times a radius is taken for rounding at that radius, so without them a fjord
@@ -129,17 +140,70 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
     radii = np.concatenate([lo * np.array(HAIRLINE_RADII), lo * RADIUS_STEP ** np.arange(steps),
                             [top]])
+    args = (mitre, box, size_at, tree, protected, coastlines)
     for r in radii:
-        for kind in ("water", "land"):
-            sea, parts = _treat(sea, float(r), kind, mitre, box, size_at, tree, protected,
-                                coastlines)
-            found += parts
+        r = float(r)
+        # where the size is below 2 r nothing can go: only the coast where it is not, and
+        # around it, is treated (most of the coast has the sizes of the lower radii)
+        window = _band_window(xy, coast_size, r)
+        sea, water = _treat(sea, r, "water", *args, window=window)
+        sea, land = _treat(sea, r, "land", *args, window=window)
+        found += water + land
+        for _ in range(REPEATS):
+            # a piece of land that the closing took can leave a gap narrower than 2 r where
+            # the opening had closed one (GSHHS l, lon -98.41, lat 68.19): open again there
+            near = _around([f for f in land if f["removed"]], r)
+            if near is None:
+                break
+            sea, water = _treat(sea, r, "water", *args, window=near)
+            found += water
+            near = _around([f for f in water if f["removed"]], r)
+            if near is None:
+                break
+            sea, land = _treat(sea, r, "land", *args, window=near)
+            found += land
     found.sort(key=lambda f: -f["extent"])
     return sea, found
 
 
-def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
-    """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed."""
+def _band_window(xy, coast_size, r):
+    """The part of the domain within BAND_MARGIN r of a coast point whose size is at least
+    2 r, as a union of tiles, or None (the whole sea) where that is most of the coast."""
+    at = xy[coast_size >= 2 * r]
+    if len(at) > BAND_FRACTION * len(xy):
+        return None
+    if not len(at):
+        return shapely.Polygon()
+    tile = BAND_TILE * r
+    cells = np.unique(np.floor(at / tile).astype(np.int64), axis=0)
+    lo = cells * tile - BAND_MARGIN * r
+    hi = (cells + 1) * tile + BAND_MARGIN * r
+    return shapely.union_all(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+
+
+def _around(features, r):
+    """The boxes around the features (their point, grown by BAND_MARGIN r plus their extent),
+    or None if there are none."""
+    if not features:
+        return None
+    d = np.array([BAND_MARGIN * r + f["extent"] for f in features])
+    x = np.array([f["x"] for f in features])
+    y = np.array([f["y"] for f in features])
+    return shapely.union_all(shapely.box(x - d, y - d, x + d, y + d))
+
+
+def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None):
+    """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed;
+    ``window``: only features inside it (a polygon; None: everywhere)."""
+    if window is not None and window.is_empty:
+        return sea, []
+    whole, whole_box = sea, box
+    if window is not None:
+        # the window's edge is no coast: features that reach it are left to the whole sea
+        sea = _overlay(shapely.intersection, sea, window, r)
+        box = _overlay(shapely.intersection, box, window, r)
+        if sea.is_empty:
+            return whole, []
     join = {"join_style": "mitre", "mitre_limit": mitre}
     edge = _segments(shapely.boundary(sea))
     edge_tree = shapely.STRtree(edge)
@@ -158,6 +222,9 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
                            box, r)
         changed = _overlay(shapely.difference, morphed, sea, r)
     parts = _features(changed, r)
+    if window is not None and len(parts):
+        parts = parts[~shapely.dwithin(parts, window.boundary, NOISE * r)]
+    sea, box = whole, whole_box
     if not len(parts):
         return sea, []
     # smallest size on each part (its vertices and a point inside)
