@@ -79,7 +79,8 @@ BAND_TILE = 8.0
 BAND_FRACTION = 0.5
 
 REPEATS = 2
-"""Times the opening and closing of a radius are redone around what the other one removed."""
+"""Times the opening and closing of a radius are redone around what the other one removed
+(and the opening once more)."""
 
 HAIRLINE_RADII = (0.01, 0.1)
 """Radii below the first (half the smallest size on the coast), as fractions of it. A feature
@@ -146,22 +147,19 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
         # where the size is below 2 r nothing can go: only the coast where it is not, and
         # around it, is treated (most of the coast has the sizes of the lower radii)
         window = _band_window(xy, coast_size, r)
-        sea, water = _treat(sea, r, "water", *args, window=window)
-        sea, land = _treat(sea, r, "land", *args, window=window)
-        found += water + land
-        for _ in range(REPEATS):
-            # a piece of land that the closing took can leave a gap narrower than 2 r where
-            # the opening had closed one (GSHHS l, lon -98.41, lat 68.19): open again there
-            near = _around([f for f in land if f["removed"]], r)
-            if near is None:
-                break
-            sea, water = _treat(sea, r, "water", *args, window=near)
-            found += water
-            near = _around([f for f in water if f["removed"]], r)
-            if near is None:
-                break
-            sea, land = _treat(sea, r, "land", *args, window=near)
-            found += land
+        # then around what the other one removed, ending with the opening: a piece of land
+        # that the closing took can leave a gap narrower than 2 r where the opening had
+        # closed one (GSHHS l, lon -98.41, lat 68.19), or a spike of water (lon -52.33,
+        # lat 71.33)
+        kinds = ["water", "land"] + ["water", "land"] * REPEATS + ["water"]
+        parts = []
+        for j, kind in enumerate(kinds):
+            if j >= 2:
+                window = _around([f for f in parts if f["removed"]], r)
+                if window is None:
+                    break
+            sea, parts = _treat(sea, r, kind, *args, window=window)
+            found += parts
     found.sort(key=lambda f: -f["extent"])
     return sea, found
 
@@ -281,8 +279,7 @@ def _necks(sea, eroded, r, edge_tree) -> np.ndarray:
     no tip, but cut every corner, so only what they cut twice is taken."""
     rounded = _valid(shapely.buffer(eroded, r, quad_segs=NECK_QUAD_SEGS))
     parts = _features(_overlay(shapely.difference, sea, rounded, r), r)
-    keep = [part for part in parts if _runs(~_old_coast(part, edge_tree, r)[0]) >= 2]
-    return np.array(keep, dtype=object)
+    return parts[_cut_runs(parts, edge_tree, r) >= 2]
 
 
 def _valid(polygons):
@@ -341,6 +338,33 @@ def _old_coast(part, edge_tree, r):
     xy = shapely.get_coordinates(ring)[:-1]
     _, d = edge_tree.query_nearest(shapely.points(xy), return_distance=True, all_matches=False)
     return d <= NOISE * r / 2, xy
+
+
+def _cut_runs(parts, edge_tree, r) -> np.ndarray:
+    """:func:`_runs` of the cut lines (not the old coast) of every part, in one query (one
+    query per part took 36 of 119 s on GSHHS i Indonesia, 115,722 corners cut by the round
+    opening)."""
+    if not len(parts):
+        return np.zeros(0, np.int64)
+    rings = shapely.segmentize(shapely.get_exterior_ring(parts), r / 8)
+    xy, which = shapely.get_coordinates(rings, return_index=True)
+    first = np.r_[True, which[1:] != which[:-1]]
+    last = np.r_[which[1:] != which[:-1], True]
+    xy, which, first = xy[~last], which[~last], first[~last]
+    (hit, _), d = edge_tree.query_nearest(shapely.points(xy), return_distance=True,
+                                          all_matches=False)
+    cut = np.zeros(len(xy), bool)
+    cut[hit] = d > NOISE * r / 2
+    # the point before each one along its ring (the last for the first)
+    start = np.flatnonzero(first)
+    end = np.r_[start[1:], len(xy)] - 1
+    prev = np.arange(len(xy)) - 1
+    prev[start] = end
+    starts = cut & ~cut[prev]
+    runs = np.bincount(which[starts], minlength=len(parts))
+    whole = np.bincount(which, weights=cut, minlength=len(parts)) == np.bincount(
+        which, minlength=len(parts))
+    return np.where(whole & (runs == 0), 1, runs)
 
 
 def _runs(flags: np.ndarray) -> int:
