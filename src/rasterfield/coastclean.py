@@ -67,6 +67,10 @@ above size_min."""
 NOISE = 0.02
 """Parts thinner than this times the radius are the buffer's own rounding, not features."""
 
+NECK_AREA = 0.1
+"""Parts that the round opening removes, smaller than this times r^2, are no necks (the corner
+of 90 degrees it cuts has 0.21 r^2, one of 120 degrees 0.05 r^2)."""
+
 NECK_QUAD_SEGS = 4
 """Segments per quarter circle of the round opening that finds necks (:func:`_necks`)."""
 
@@ -84,9 +88,10 @@ REPEATS = 2
 
 HAIRLINE_RADII = (0.01, 0.1)
 """Radii below the first (half the smallest size on the coast), as fractions of it. A feature
-thinner than NOISE times a radius is taken for rounding at that radius, so without them a fjord
-25 m wide under a size of 4 km (GSHHS l, lon -109.8, lat 72.5) was seen at no radius; each radius
-r sees widths from 2 NOISE r to 2 r, so these two see down to 0.0004 of the first radius."""
+thinner than 2 NOISE times a radius is taken for rounding at that radius, so without them a
+fjord 25 m wide under a size of 4 km (GSHHS l, lon -109.8, lat 72.5) was seen at no radius;
+each radius r sees widths from 4 NOISE r to 2 r, so these two see down to 0.0008 of the first
+radius."""
 
 
 def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
@@ -158,7 +163,7 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
                 window = _around([f for f in parts if f["removed"]], r)
                 if window is None:
                     break
-            sea, parts = _treat(sea, r, kind, *args, window=window)
+            sea, parts = _treat(sea, r, kind, *args, window=window, hairline=r < lo)
             found += parts
     found.sort(key=lambda f: -f["extent"])
     return sea, found
@@ -190,9 +195,11 @@ def _around(features, r):
     return shapely.union_all(shapely.box(x - d, y - d, x + d, y + d))
 
 
-def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None):
+def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None,
+           hairline=False):
     """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed;
-    ``window``: only features inside it (a polygon; None: everywhere)."""
+    ``window``: only features inside it (a polygon; None: everywhere); ``hairline``: one of
+    the HAIRLINE_RADII, where necks are not looked for (the radii above find them)."""
     if window is not None and window.is_empty:
         return sea, []
     whole, whole_box = sea, box
@@ -209,9 +216,7 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
         eroded = shapely.buffer(sea, -r, **join)
         morphed = _valid(shapely.buffer(eroded, r, **join))
         changed = _overlay(shapely.difference, sea, morphed, r)
-        necks = _necks(sea, eroded, r, edge_tree)
-        if len(necks):
-            changed = shapely.union_all([changed, *necks])
+        necks = _necks(sea, eroded, r, edge_tree) if not hairline else np.empty(0, object)
     else:
         # beyond the domain edge counts as land, as for the opening: a corner of water filled
         # at the edge by the opening is then no spike of land for the closing to reopen
@@ -220,6 +225,8 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
                            box, r)
         changed = _overlay(shapely.difference, morphed, sea, r)
     parts = _features(changed, r)
+    if kind == "water" and len(necks):
+        parts = _merge(parts, necks)
     if window is not None and len(parts):
         parts = parts[~shapely.dwithin(parts, window.boundary, NOISE * r)]
     sea, box = whole, whole_box
@@ -279,7 +286,26 @@ def _necks(sea, eroded, r, edge_tree) -> np.ndarray:
     no tip, but cut every corner, so only what they cut twice is taken."""
     rounded = _valid(shapely.buffer(eroded, r, quad_segs=NECK_QUAD_SEGS))
     parts = _features(_overlay(shapely.difference, sea, rounded, r), r)
+    # a neck holds both wedges' rounded tips; most cut corners are obtuse, far smaller
+    parts = parts[shapely.area(parts) > NECK_AREA * r ** 2]
     return parts[_cut_runs(parts, edge_tree, r) >= 2]
+
+
+def _merge(parts, more) -> np.ndarray:
+    """``parts`` and ``more``, each of ``more`` that overlaps some of ``parts`` merged with them."""
+    tree = shapely.STRtree(parts)
+    a, b = tree.query(more, predicate="intersects")
+    if not len(a):
+        return np.concatenate([parts, more])
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n, m = len(parts), len(more)
+    graph = coo_matrix((np.ones(len(a)), (b, n + a)), shape=(n + m, n + m))
+    _, label = connected_components(graph, directed=False)
+    every = np.concatenate([parts, more])
+    return np.array([shapely.union_all(every[label == k]) for k in np.unique(label)],
+                    dtype=object)
 
 
 def _valid(polygons):
@@ -304,18 +330,18 @@ def _overlay(op, a, b, r):
 
 def _features(changed, r) -> np.ndarray:
     """The parts of an opening's or closing's change that are features, not scraps of the
-    buffer's rounding along the coast (thinner than NOISE * r)."""
+    buffer's rounding along the coast (thinner than 2 NOISE r: GEOS simplifies a buffer's input
+    by 0.01 r, and a removed part is grown by NOISE r)."""
     parts = shapely.get_parts(changed)
-    # a feature holds a disc of NOISE * r: a cheap first sieve
-    parts = parts[shapely.area(parts) > (NOISE * r) ** 2]
-    # Each part opened by NOISE * r / 2 and split again: a strip of rounding can hang on a
+    # a feature holds a disc of radius NOISE r: a cheap first sieve
+    parts = parts[shapely.area(parts) > math.pi * (NOISE * r) ** 2]
+    # Each part opened by NOISE * r and split again: a strip of rounding can hang on a
     # feature (one 40 km long on a fjord of GSHHS l at lon -87.5, lat 76.6, r = 2 km, whose mean
     # thickness it made look like a scrap's, and the fjord was kept)
     sharp = {"join_style": "mitre", "mitre_limit": 100.0}
-    opened = shapely.buffer(shapely.buffer(parts, -NOISE * r / 2, **sharp), NOISE * r / 2,
-                            **sharp)
+    opened = shapely.buffer(shapely.buffer(parts, -NOISE * r, **sharp), NOISE * r, **sharp)
     parts = shapely.get_parts(opened)
-    return parts[shapely.area(parts) > (NOISE * r) ** 2]
+    return parts[shapely.area(parts) > math.pi * (NOISE * r) ** 2]
 
 
 def _touched(part, tree, r) -> set:
@@ -346,7 +372,7 @@ def _cut_runs(parts, edge_tree, r) -> np.ndarray:
     opening)."""
     if not len(parts):
         return np.zeros(0, np.int64)
-    rings = shapely.segmentize(shapely.get_exterior_ring(parts), r / 8)
+    rings = shapely.segmentize(shapely.get_exterior_ring(parts), r / 4)
     xy, which = shapely.get_coordinates(rings, return_index=True)
     first = np.r_[True, which[1:] != which[:-1]]
     last = np.r_[which[1:] != which[:-1], True]
