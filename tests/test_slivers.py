@@ -274,3 +274,20 @@ def test_gshhs_arctic_extracts_mesh_without_slivers(tmp_path, lonlat):
     assert after["min_gamma"] >= 0.3 and after["below"] == 0
     moved = report["geometry"]["coast_moved"]
     assert moved["max_relative"] <= moved["tolerance_relative"] * 1.01
+
+
+def test_sliver_sites_locate_a_flat_triangle_where_the_coast_meets_the_domain_edge():
+    from rasterfield.mesh_report import sliver_sites
+
+    # a 2 x 1 box whose coast is its south side; one node 0.02 above the middle of it
+    xy = np.array([(0, 0), (2, 0), (2, 1), (0, 1), (1, 0.02)], float)
+    triangles = np.array([(0, 1, 4), (0, 4, 3), (4, 1, 2), (4, 2, 3)])
+    sites = sliver_sites(xy, triangles, np.array([(0, 1)]), np.array([0]), None,
+                         size_at(1.0))
+    (site,) = sites
+    assert site["x"] == pytest.approx(1.0) and site["y"] == pytest.approx(0.02 / 3)
+    assert site["gamma"] < 0.3 and site["smallest_angle_deg"] == pytest.approx(
+        np.degrees(np.arctan(0.02)), rel=1e-6)
+    assert site["coast_nodes"] == 2 and site["open_nodes"] == 2 and site["junction"]
+    assert site["sea_angle_deg"] == pytest.approx(90.0)
+    assert site["cause"] == "coast meets the domain edge"

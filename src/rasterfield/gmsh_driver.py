@@ -29,7 +29,8 @@ from rasterfield import layout
 from rasterfield.geometry import SeaGeometry
 from rasterfield.grid import Grid, bilinear
 from rasterfield.io._atomic import atomic_path
-from rasterfield.mesh_report import Mesh, MeshError, boundary_crossings, check_boundary
+from rasterfield.mesh_report import (Mesh, MeshError, boundary_crossings, check_boundary,
+                                     sliver_sites)
 from rasterfield.progress import progress
 from rasterfield.quality import quality_report
 from rasterfield.timing import Timings
@@ -185,7 +186,11 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
         mesh = _read_mesh(gmsh, curve_piece, geometry)
         if len(mesh.triangles):
             mesh.slivers = {"meshed": quality_report(meshed.xy, meshed.triangles),
-                            "optimised": quality_report(mesh.xy, mesh.triangles)}
+                            "optimised": quality_report(mesh.xy, mesh.triangles),
+                            "sites": sliver_sites(
+                                mesh.xy, mesh.triangles, mesh.boundary, mesh.boundary_piece,
+                                None, _final_size(size, grid, files),
+                                removed=geometry.removed, balls=refinement["first"])[:20]}
         mesh.refinement = refinement
         if not len(mesh.triangles):
             raise MeshError("gmsh made no triangles: " + "; ".join(mesh.warnings[-3:]))
@@ -205,6 +210,21 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
         gmsh.model.remove()
         if owner:
             gmsh.finalize()
+
+def _final_size(size, grid, files: Path):
+    """``size_at(x, y)``: the size gmsh meshed with, nested levels and all (from the build in
+    ``files``; the base grid where it holds none)."""
+    import json
+
+    from rasterfield.nesting import composite, read_levels
+
+    try:
+        built = json.loads((files / layout.BUILD_JSON).read_text())
+        levels = [(size, grid)] + read_levels(files, built)
+    except (OSError, ValueError):
+        levels = [(size, grid)]
+    return lambda x, y: composite(levels, x, y)
+
 
 def _add_geometry(gmsh, geometry: SeaGeometry) -> dict:
     """Points, curves, loops, surfaces and physical groups; returns curve tag -> piece index."""

@@ -412,7 +412,7 @@ def format_report(report: dict) -> str:
 
 
 def sliver_sites(xy: np.ndarray, triangles: np.ndarray, coast_edges: np.ndarray,
-                 coast_curve: np.ndarray, open_edges: np.ndarray, size_at, coast_in=None,
+                 coast_curve: np.ndarray, open_edges: np.ndarray | None, size_at, coast_in=None,
                  removed=(), balls=(), threshold: float | None = None) -> list[dict]:
     """Where every triangle below the sliver threshold sits, and what is near it: the
     diagnostic of issue 13 (``scripts/slivers.py`` runs it on a mesh folder).
@@ -425,8 +425,9 @@ def sliver_sites(xy: np.ndarray, triangles: np.ndarray, coast_edges: np.ndarray,
         Node pairs of the coast's 1D elements, in order along each curve.
     coast_curve : ndarray of int (k,)
         The curve (gmsh tag, or any id) of each coast edge.
-    open_edges : ndarray of int (j, 2)
-        Node pairs of the open boundary's (domain edge's) 1D elements.
+    open_edges : ndarray of int (j, 2) or None
+        Node pairs of the open boundary's (domain edge's) 1D elements; None: the edges of
+        one triangle that are not coast edges.
     size_at : callable
         ``size_at(x, y) -> ndarray``: the size gmsh meshed with (CRS units).
     coast_in : shapely geometry, optional
@@ -465,6 +466,8 @@ def sliver_sites(xy: np.ndarray, triangles: np.ndarray, coast_edges: np.ndarray,
     bad = bad[np.argsort(gamma[bad], kind="stable")]
     if not len(bad):
         return []
+    if open_edges is None:
+        open_edges = _outer_edges(triangles, coast_edges)
     angles = triangle_angles(xy, triangles)
     sea_angle = np.zeros(len(xy))
     np.add.at(sea_angle, triangles.ravel(), angles.ravel())
@@ -510,6 +513,19 @@ def sliver_sites(xy: np.ndarray, triangles: np.ndarray, coast_edges: np.ndarray,
         site["cause"] = _sliver_cause(site)
         out.append(site)
     return out
+
+
+def _outer_edges(triangles, coast_edges) -> np.ndarray:
+    """The edges of one triangle only that are not coast edges (the open boundary)."""
+    t = np.asarray(triangles)
+    e = np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1)
+    edges, count = np.unique(e, axis=0, return_counts=True)
+    outer = edges[count == 1]
+    if not len(coast_edges):
+        return outer
+    n = int(max(outer.max(initial=0), np.max(coast_edges))) + 1
+    coast = np.sort(np.asarray(coast_edges), axis=1)
+    return outer[~np.isin(outer[:, 0] * n + outer[:, 1], coast[:, 0] * n + coast[:, 1])]
 
 
 def _curve_arc(xy, edges, curve) -> np.ndarray:
