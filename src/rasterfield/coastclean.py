@@ -32,11 +32,30 @@ Everywhere else the coast comes back as it was, to the buffer's own rounding (GE
 its input by 1% of the radius), so the coast outside removed features moves by the coarsening
 alone: by less than ``coarsen`` times the local size (:func:`coast_moved` measures it).
 
-Known gaps (GSHHS c, ``examples/paper.py --quick``: Indonesia and the Arctic keep 1-12 triangles
-below gamma 0.3, from 31-73): a neck whose two sides are wedges pointing at it comes back whole
-from a mitred opening (each wedge's tip regrows with its mitre), and a part is removed only if
-the size is at least 2 r all along it, so a long thin channel whose size varies along it can be
-refused at every radius.
+Found on the paper's meshes (``scripts/slivers.py`` lists every sliver with what is near it)
+and treated:
+
+- a neck whose two sides are wedges pointing at it comes back whole from a mitred opening (each
+  wedge's tip regrows with its mitre): an opening with round joins, which regrows no tip but
+  cuts every corner, finds it; of its parts only those cut in two or more places are taken
+  (:func:`_necks`);
+- a feature thinner than 2 NOISE r is the buffer's rounding at radius r, so a fjord 25 m wide
+  under a size of 4 km was seen at no radius: two more radii, HAIRLINE_RADII, below the first;
+- a strip of rounding hanging on a feature made it look like a scrap (:func:`_features` opens
+  each part before judging it);
+- the closing can take a piece of land next to water the opening had just closed, leaving a
+  gap or a spike of water: each radius redoes the opening and the closing around what the
+  other removed (REPEATS), ending with the opening;
+- a cut corner that the coarsening turned back into a sharp one (it dropped one of the cut's
+  two corners, closer than the coarsening distance): see
+  :func:`rasterfield.geometry.coarsen_pieces`.
+
+Each radius r treats only the coast where the size is at least 2 r, and the sea around it
+(:func:`_band_window`): where it is below, nothing can go.
+
+Known gap: a part is removed only if the size is at least 2 r all along it (and lies inside
+the band window of that radius), so a long thin channel whose size varies along it can be
+refused at every radius. None was left on the twelve tuned paper meshes.
 
 Lengths in CRS units, areas in CRS units squared.
 """
