@@ -50,8 +50,10 @@ and treated:
   two corners, closer than the coarsening distance): see
   :func:`rasterfield.geometry.coarsen_pieces`.
 
-Each radius r treats only the coast where the size is at least 2 r, and the sea around it
-(:func:`_band_window`): where it is below, nothing can go.
+Each radius r treats only the coast whose size lies between 2 r and the size of BAND_SPAN
+radii above, and the sea around it (:func:`_band_window`): where the size is below, nothing
+can go, and where it is far above, the features thinner than 2 r go with the larger radius
+that is that size's own. The hairline radii of r treat the same coast.
 
 Known gap: a part is removed only if the size is at least 2 r all along it (and lies inside
 the band window of that radius), so a long thin channel whose size varies along it can be
@@ -100,6 +102,10 @@ the coast's points, the whole sea."""
 
 BAND_TILE = 8.0
 BAND_FRACTION = 0.5
+
+BAND_SPAN = 3
+"""Each radius treats the coast whose half size lies between it and the radius this many steps
+of RADIUS_STEP above it (:func:`remove_thin_features`)."""
 
 REPEATS = 2
 """Times the opening and closing of a radius are redone around what the other one removed
@@ -163,35 +169,43 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     lo, top = (float(np.min(coast_size)) / 2 * (1 - RADIUS_SLACK),
                float(np.max(coast_size)) / 2 * (1 - RADIUS_SLACK))
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
-    radii = np.concatenate([lo * np.array(HAIRLINE_RADII), lo * RADIUS_STEP ** np.arange(steps),
-                            [top]])
+    ladder = np.append(lo * RADIUS_STEP ** np.arange(steps), top)
     args = (mitre, box, size_at, tree, protected, coastlines)
-    for r in radii:
-        r = float(r)
-        # where the size is below 2 r nothing can go: only the coast where it is not, and
-        # around it, is treated (most of the coast has the sizes of the lower radii)
-        window = _band_window(xy, coast_size, r)
-        # then around what the other one removed, ending with the opening: a piece of land
-        # that the closing took can leave a gap narrower than 2 r where the opening had
-        # closed one (GSHHS l, lon -98.41, lat 68.19), or a spike of water (lon -52.33,
-        # lat 71.33)
-        kinds = ["water", "land"] + ["water", "land"] * REPEATS + ["water"]
-        parts = []
-        for j, kind in enumerate(kinds):
-            if j >= 2:
-                window = _around([f for f in parts if f["removed"]], r)
-                if window is None:
-                    break
-            sea, parts = _treat(sea, r, kind, *args, window=window, hairline=r < lo)
+    for i, base in enumerate(ladder):
+        # Radius r treats the coast where it is the largest radius below half the size, up to
+        # BAND_SPAN steps more, and the sea around it (most of the coast has one size, and a
+        # feature thinner than 2 r where the size is larger goes at that size's radius);
+        # and its hairline radii the same coast
+        above = ladder[i + BAND_SPAN] if i + BAND_SPAN < len(ladder) else np.inf
+        window = _band_window(xy, coast_size, float(base), float(above))
+        for r in [*(base * np.array(HAIRLINE_RADII)), base]:
+            sea, parts = _radius(sea, float(r), window, args, hairline=r < base)
             found += parts
     found.sort(key=lambda f: -f["extent"])
     return sea, found
 
 
-def _band_window(xy, coast_size, r):
+def _radius(sea, r, window, args, hairline):
+    """The opening and closing of radius r in ``window``, then around what the other one
+    removed, ending with the opening: a piece of land that the closing took can leave a gap
+    narrower than 2 r where the opening had closed one (GSHHS l, lon -98.41, lat 68.19), or a
+    spike of water (lon -52.33, lat 71.33). Returns the sea and what was found."""
+    found, parts = [], []
+    for j, kind in enumerate(["water", "land"] + ["water", "land"] * REPEATS + ["water"]):
+        if j >= 2:
+            window = _around([f for f in parts if f["removed"]], r)
+            if window is None:
+                break
+        sea, parts = _treat(sea, r, kind, *args, window=window, hairline=hairline)
+        found += parts
+    return sea, found
+
+
+def _band_window(xy, coast_size, r, above=np.inf):
     """The part of the domain within BAND_MARGIN r of a coast point whose size is at least
-    2 r, as a union of tiles, or None (the whole sea) where that is most of the coast."""
-    at = xy[coast_size >= 2 * r]
+    2 r and below 2 ``above``, as a union of tiles, or None (the whole sea) where that is most
+    of the coast."""
+    at = xy[(coast_size >= 2 * r) & (coast_size < 2 * above)]
     if len(at) > BAND_FRACTION * len(xy):
         return None
     if not len(at):
@@ -262,11 +276,11 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
     small = 2 * r <= smallest * (1 + 1e-9)
     parts, rep, smallest = parts[small], rep[small], smallest[small]
     out, accept = [], []
-    for part, p, s in zip(parts, rep, smallest):
+    for part, p, s, (on_coast, ring_xy) in zip(parts, rep, smallest,
+                                               _old_coast(parts, edge_tree, r)):
         touched = _touched(part, tree, r)
         if kind == "water" and _is_strait(touched, s, protected):
             continue
-        on_coast, ring_xy = _old_coast(part, edge_tree, r)
         cuts = _runs(~on_coast)
         # a neck of land is cut twice: removing it would open a channel through the land
         neck = kind == "land" and cuts >= 2
@@ -376,13 +390,22 @@ def _is_strait(touched: set, size: float, protected) -> bool:
                and size <= STRAIT_SLACK * size_min for a, b, size_min in protected)
 
 
-def _old_coast(part, edge_tree, r):
-    """The boundary of a part sampled at r / 8, and which samples lie on the sea's boundary
-    before the change (the old coast; the others are on the cut lines, the new coast)."""
-    ring = shapely.segmentize(shapely.get_exterior_ring(part), r / 8)
-    xy = shapely.get_coordinates(ring)[:-1]
-    _, d = edge_tree.query_nearest(shapely.points(xy), return_distance=True, all_matches=False)
-    return d <= NOISE * r / 2, xy
+def _old_coast(parts, edge_tree, r) -> list:
+    """The boundary of every part sampled at r / 8, and which samples lie on the sea's boundary
+    before the change (the old coast; the others are on the cut lines, the new coast): a list
+    of ``(on_coast, xy)``, in one query."""
+    if not len(parts):
+        return []
+    rings = shapely.segmentize(shapely.get_exterior_ring(parts), r / 8)
+    xy, which = shapely.get_coordinates(rings, return_index=True)
+    last = np.r_[which[1:] != which[:-1], True]
+    xy, which = xy[~last], which[~last]
+    (hit, _), d = edge_tree.query_nearest(shapely.points(xy), return_distance=True,
+                                          all_matches=False)
+    on = np.zeros(len(xy), bool)
+    on[hit] = d <= NOISE * r / 2
+    cut = np.cumsum(np.bincount(which, minlength=len(parts)))[:-1]
+    return list(zip(np.split(on, cut), np.split(xy, cut)))
 
 
 def _cut_runs(parts, edge_tree, r) -> np.ndarray:
