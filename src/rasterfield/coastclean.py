@@ -75,7 +75,8 @@ CORNER_ANGLE = 30.0
 RADIUS_STEP = 2 ** 0.5
 """Ratio between successive opening radii, the last being half the largest size on the coast:
 a feature narrower than s is removed if it is narrower than s / sqrt(2), and narrower than s
-where s is the largest size on the coast (each radius costs four buffers of the whole sea)."""
+where s is the largest size on the coast (each radius costs five buffers of the sea it treats,
+:func:`_band_window`)."""
 
 RADIUS_SLACK = 1e-3
 """The radii are half the sizes on the coast less this fraction."""
@@ -96,9 +97,9 @@ NECK_QUAD_SEGS = 4
 """Segments per quarter circle of the round opening that finds necks (:func:`_necks`)."""
 
 BAND_MARGIN = 6.0
-"""Each radius r treats the sea within this times r of the coast where the size is at least
-2 r (:func:`_band_window`), in tiles of BAND_TILE r; where that is more than BAND_FRACTION of
-the coast's points, the whole sea."""
+"""Each radius r treats the sea within this times r of the coast of its size band
+(:func:`_band_window`), in tiles of BAND_TILE r; where that is more than BAND_FRACTION of the
+coast's points, the whole sea."""
 
 BAND_TILE = 8.0
 BAND_FRACTION = 0.5
