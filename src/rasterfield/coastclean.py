@@ -277,9 +277,8 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
     small = 2 * r <= smallest * (1 + 1e-9)
     parts, rep, smallest = parts[small], rep[small], smallest[small]
     out, accept = [], []
-    for part, p, s, (on_coast, ring_xy) in zip(parts, rep, smallest,
-                                               _old_coast(parts, edge_tree, r)):
-        touched = _touched(part, tree, r)
+    for part, p, s, (on_coast, ring_xy), touched in zip(
+            parts, rep, smallest, _old_coast(parts, edge_tree, r), _touched(parts, tree, r)):
         if kind == "water" and _is_strait(touched, s, protected):
             continue
         cuts = _runs(~on_coast)
@@ -378,10 +377,15 @@ def _features(changed, r) -> np.ndarray:
     return parts[shapely.area(parts) > math.pi * (NOISE * r) ** 2]
 
 
-def _touched(part, tree, r) -> set:
+def _touched(parts, tree, r) -> list[set]:
+    """The coastlines (positions in the tree) within NOISE r of each part, in one query."""
     if tree is None:
-        return set()
-    return set(tree.query(part, predicate="dwithin", distance=NOISE * r).tolist())
+        return [set() for _ in parts]
+    part, line = tree.query(parts, predicate="dwithin", distance=NOISE * r)
+    out = [set() for _ in parts]
+    for a, b in zip(part.tolist(), line.tolist()):
+        out[a].add(b)
+    return out
 
 
 def _is_strait(touched: set, size: float, protected) -> bool:
