@@ -147,7 +147,8 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     sea : shapely Polygon or MultiPolygon
     removed : list of dict
         One per feature removed or left, largest first: ``kind`` (``"water"``: the sea there
-        became land; ``"land"``: the land became sea; ``"neck"``: a neck of land, left),
+        became land; ``"land"``: the land became sea; ``"neck"``: a neck of land, left;
+        ``"buffer_error"``: a part larger than an opening of its radius can remove, left),
         ``x``, ``y`` (a point in it), ``area``, ``extent`` (how far the coast moved there: the
         largest distance from the feature's coast to the new coast), ``size`` (the smallest
         size on it), ``radius`` (the opening radius that found it), ``removed`` (bool) and
@@ -276,7 +277,16 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
     # a feature as wide as its own size is one a mesh resolves
     small = 2 * r <= smallest * (1 + 1e-9)
     parts, rep, smallest = parts[small], rep[small], smallest[small]
-    out, accept = [], []
+    # Every point an opening or closing of radius r changes lies within mitre x r of the old
+    # coast, so a part holds at most about that times its perimeter: a larger one is a buffer
+    # that lost a polygon (GEOS, on the demo at r = 56 m: the Gulf of Corinth, 1,358 km^2, and
+    # the Saronic Gulf went as "features"). Refused, and reported.
+    bogus = shapely.area(parts) > mitre * r * shapely.length(parts)
+    out = [{"kind": "buffer_error", "x": p.x, "y": p.y, "area": part.area, "extent": 0.0,
+            "size": float(s), "radius": r, "removed": False, "names": []}
+           for part, p, s in zip(parts[bogus], rep[bogus], smallest[bogus])]
+    parts, rep, smallest = parts[~bogus], rep[~bogus], smallest[~bogus]
+    accept = []
     for part, p, s, (on_coast, ring_xy), touched in zip(
             parts, rep, smallest, _old_coast(parts, edge_tree, r), _touched(parts, tree, r)):
         if kind == "water" and _is_strait(touched, s, protected):

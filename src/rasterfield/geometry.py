@@ -160,6 +160,7 @@ def _removed_summary(removed: list[dict], corner_angle) -> dict:
         "water_removed": sum(f["kind"] == "water" for f in done),
         "land_removed": sum(f["kind"] == "land" for f in done),
         "land_necks_left": sum(f["kind"] == "neck" for f in removed),
+        "buffer_errors_refused": sum(f["kind"] == "buffer_error" for f in removed),
         "largest": done[0] if done else None,
         "first": removed[:20],
     }
