@@ -291,3 +291,19 @@ def test_sliver_sites_locate_a_flat_triangle_where_the_coast_meets_the_domain_ed
     assert site["coast_nodes"] == 2 and site["open_nodes"] == 2 and site["junction"]
     assert site["sea_angle_deg"] == pytest.approx(90.0)
     assert site["cause"] == "coast meets the domain edge"
+
+
+def test_a_part_larger_than_an_opening_can_remove_is_refused_as_a_buffer_error(monkeypatch):
+    import rasterfield.coastclean as cc
+
+    # two basins; a buffer that loses the second (as GEOS did with two gulfs of the demo at
+    # r = 56 m) would make all of it a "feature" thinner than the size
+    sea = shapely.MultiPolygon([shapely.box(0, 0, 4000, 10000), shapely.box(6000, 0, 10000, 10000)])
+    valid = cc._valid
+    monkeypatch.setattr(cc, "_valid", lambda p: shapely.get_parts(valid(p))[0]
+                        if shapely.get_num_geometries(p) > 1 else valid(p))
+    out, found = remove_thin_features(sea, size_at(S), DOMAIN)
+    assert out.area == pytest.approx(sea.area)
+    refused = [f for f in found if f["kind"] == "buffer_error"]
+    assert refused and not any(f["removed"] for f in refused)
+    assert max(f["area"] for f in refused) == pytest.approx(4000 * 10000, rel=1e-6)
