@@ -32,11 +32,32 @@ Everywhere else the coast comes back as it was, to the buffer's own rounding (GE
 its input by 1% of the radius), so the coast outside removed features moves by the coarsening
 alone: by less than ``coarsen`` times the local size (:func:`coast_moved` measures it).
 
-Known gaps (GSHHS c, ``examples/paper.py --quick``: Indonesia and the Arctic keep 1-12 triangles
-below gamma 0.3, from 31-73): a neck whose two sides are wedges pointing at it comes back whole
-from a mitred opening (each wedge's tip regrows with its mitre), and a part is removed only if
-the size is at least 2 r all along it, so a long thin channel whose size varies along it can be
-refused at every radius.
+Found on the paper's meshes (``scripts/slivers.py`` lists every sliver with what is near it)
+and treated:
+
+- a neck whose two sides are wedges pointing at it comes back whole from a mitred opening (each
+  wedge's tip regrows with its mitre): an opening with round joins, which regrows no tip but
+  cuts every corner, finds it; of its parts only those cut in two or more places are taken
+  (:func:`_necks`);
+- a feature thinner than 2 NOISE r is the buffer's rounding at radius r, so a fjord 25 m wide
+  under a size of 4 km was seen at no radius: two more radii, HAIRLINE_RADII, below the first;
+- a strip of rounding hanging on a feature made it look like a scrap (:func:`_features` opens
+  each part before judging it);
+- the closing can take a piece of land next to water the opening had just closed, leaving a
+  gap or a spike of water: each radius redoes the opening and the closing around what the
+  other removed (REPEATS), ending with the opening;
+- a cut corner that the coarsening turned back into a sharp one (it dropped one of the cut's
+  two corners, closer than the coarsening distance): see
+  :func:`rasterfield.geometry.coarsen_pieces`.
+
+Each radius r treats only the coast whose size lies between 2 r and the size of BAND_SPAN
+radii above, and the sea around it (:func:`_band_window`): where the size is below, nothing
+can go, and where it is far above, the features thinner than 2 r go with the larger radius
+that is that size's own. The hairline radii of r treat the same coast.
+
+Known gap: a part is removed only if the size is at least 2 r all along it (and lies inside
+the band window of that radius), so a long thin channel whose size varies along it can be
+refused at every radius. None was left on the twelve tuned paper meshes.
 
 Lengths in CRS units, areas in CRS units squared.
 """
@@ -54,7 +75,11 @@ CORNER_ANGLE = 30.0
 RADIUS_STEP = 2 ** 0.5
 """Ratio between successive opening radii, the last being half the largest size on the coast:
 a feature narrower than s is removed if it is narrower than s / sqrt(2), and narrower than s
-where s is the largest size on the coast (each radius costs four buffers of the whole sea)."""
+where s is the largest size on the coast (each radius costs five buffers of the sea it treats,
+:func:`_band_window`)."""
+
+RADIUS_SLACK = 1e-3
+"""The radii are half the sizes on the coast less this fraction."""
 
 STRAIT_SLACK = 1.5
 """Water between a strait's sides is kept where the size is at most this times the field's
@@ -63,6 +88,36 @@ above size_min."""
 
 NOISE = 0.02
 """Parts thinner than this times the radius are the buffer's own rounding, not features."""
+
+NECK_AREA = 0.1
+"""Parts that the round opening removes, smaller than this times r^2, are no necks (the corner
+of 90 degrees it cuts has 0.21 r^2, one of 120 degrees 0.05 r^2)."""
+
+NECK_QUAD_SEGS = 4
+"""Segments per quarter circle of the round opening that finds necks (:func:`_necks`)."""
+
+BAND_MARGIN = 6.0
+"""Each radius r treats the sea within this times r of the coast of its size band
+(:func:`_band_window`), in tiles of BAND_TILE r; where that is more than BAND_FRACTION of the
+coast's points, the whole sea."""
+
+BAND_TILE = 8.0
+BAND_FRACTION = 0.5
+
+BAND_SPAN = 3
+"""Each radius treats the coast whose half size lies between it and the radius this many steps
+of RADIUS_STEP above it (:func:`remove_thin_features`)."""
+
+REPEATS = 2
+"""Times the opening and closing of a radius are redone around what the other one removed
+(and the opening once more)."""
+
+HAIRLINE_RADII = (0.01, 0.1)
+"""Radii below the first (half the smallest size on the coast), as fractions of it. A feature
+thinner than 2 NOISE times a radius is taken for rounding at that radius, so without them a
+fjord 25 m wide under a size of 4 km (GSHHS l, lon -109.8, lat 72.5) was seen at no radius;
+each radius r sees widths from 4 NOISE r to 2 r, so these two see down to 0.0008 of the first
+radius."""
 
 
 def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
@@ -92,7 +147,8 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     sea : shapely Polygon or MultiPolygon
     removed : list of dict
         One per feature removed or left, largest first: ``kind`` (``"water"``: the sea there
-        became land; ``"land"``: the land became sea; ``"neck"``: a neck of land, left),
+        became land; ``"land"``: the land became sea; ``"neck"``: a neck of land, left;
+        ``"buffer_error"``: a part larger than an opening of its radius can remove, left),
         ``x``, ``y`` (a point in it), ``area``, ``extent`` (how far the coast moved there: the
         largest distance from the feature's coast to the new coast), ``size`` (the smallest
         size on it), ``radius`` (the opening radius that found it), ``removed`` (bool) and
@@ -109,23 +165,93 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     protected = [(set(np.asarray(a).tolist()), set(np.asarray(b).tolist()), float(s))
                  for a, b, s in straits]
     found = []
-    lo, top = float(np.min(coast_size)) / 2, float(np.max(coast_size)) / 2
+    # (a hair below half the sizes: a part's smallest size, at its cut lines too, can be
+    # below the coast's, and a channel under a size_min of 4 km all along was refused at
+    # r = 2000.04 m, half the smallest size on the coast's points)
+    lo, top = (float(np.min(coast_size)) / 2 * (1 - RADIUS_SLACK),
+               float(np.max(coast_size)) / 2 * (1 - RADIUS_SLACK))
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
-    for r in np.append(lo * RADIUS_STEP ** np.arange(steps), top):
-        for kind in ("water", "land"):
-            sea, parts = _treat(sea, float(r), kind, mitre, box, size_at, tree, protected,
-                                coastlines)
+    ladder = np.append(lo * RADIUS_STEP ** np.arange(steps), top)
+    args = (mitre, box, size_at, tree, protected, coastlines)
+    for i, base in enumerate(ladder):
+        # Radius r treats the coast where it is the largest radius below half the size, up to
+        # BAND_SPAN steps more, and the sea around it (most of the coast has one size, and a
+        # feature thinner than 2 r where the size is larger goes at that size's radius);
+        # and its hairline radii the same coast
+        above = ladder[i + BAND_SPAN] if i + BAND_SPAN < len(ladder) else np.inf
+        window = _band_window(xy, coast_size, float(base), float(above))
+        for r in [*(base * np.array(HAIRLINE_RADII)), base]:
+            sea, parts = _radius(sea, float(r), window, args, hairline=r < base)
             found += parts
     found.sort(key=lambda f: -f["extent"])
     return sea, found
 
 
-def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
-    """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed."""
+def _radius(sea, r, window, args, hairline):
+    """The opening and closing of radius r in ``window``, then around what the other one
+    removed, ending with the opening: a piece of land that the closing took can leave a gap
+    narrower than 2 r where the opening had closed one (GSHHS l, lon -98.41, lat 68.19), or a
+    spike of water (lon -52.33, lat 71.33). Returns the sea and what was found."""
+    found, parts = [], []
+    for j, kind in enumerate(["water", "land"] + ["water", "land"] * REPEATS + ["water"]):
+        if j >= 2:
+            window = _around([f for f in parts if f["removed"]], r)
+            if window is None:
+                break
+        sea, parts = _treat(sea, r, kind, *args, window=window, hairline=hairline)
+        found += parts
+    return sea, found
+
+
+def _band_window(xy, coast_size, r, above=np.inf):
+    """The part of the domain within BAND_MARGIN r of a coast point whose size is at least
+    2 r and below 2 ``above``, as a union of tiles, or None (the whole sea) where that is most
+    of the coast."""
+    at = xy[(coast_size >= 2 * r) & (coast_size < 2 * above)]
+    if len(at) > BAND_FRACTION * len(xy):
+        return None
+    if not len(at):
+        return shapely.Polygon()
+    tile = BAND_TILE * r
+    cells = np.unique(np.floor(at / tile).astype(np.int64), axis=0)
+    lo = cells * tile - BAND_MARGIN * r
+    hi = (cells + 1) * tile + BAND_MARGIN * r
+    return shapely.union_all(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+
+
+def _around(features, r):
+    """The boxes around the features (their point, grown by BAND_MARGIN r plus their extent),
+    or None if there are none."""
+    if not features:
+        return None
+    d = np.array([BAND_MARGIN * r + f["extent"] for f in features])
+    x = np.array([f["x"] for f in features])
+    y = np.array([f["y"] for f in features])
+    return shapely.union_all(shapely.box(x - d, y - d, x + d, y + d))
+
+
+def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None,
+           hairline=False):
+    """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed;
+    ``window``: only features inside it (a polygon; None: everywhere); ``hairline``: one of
+    the HAIRLINE_RADII, where necks are not looked for (the radii above find them)."""
+    if window is not None and window.is_empty:
+        return sea, []
+    whole, whole_box = sea, box
+    if window is not None:
+        # the window's edge is no coast: features that reach it are left to the whole sea
+        sea = _overlay(shapely.intersection, sea, window, r)
+        box = _overlay(shapely.intersection, box, window, r)
+        if sea.is_empty:
+            return whole, []
     join = {"join_style": "mitre", "mitre_limit": mitre}
+    edge = _segments(shapely.boundary(sea))
+    edge_tree = shapely.STRtree(edge)
     if kind == "water":
-        morphed = _valid(shapely.buffer(shapely.buffer(sea, -r, **join), r, **join))
+        eroded = shapely.buffer(sea, -r, **join)
+        morphed = _valid(shapely.buffer(eroded, r, **join))
         changed = _overlay(shapely.difference, sea, morphed, r)
+        necks = _necks(sea, eroded, r, edge_tree) if not hairline else np.empty(0, object)
     else:
         # beyond the domain edge counts as land, as for the opening: a corner of water filled
         # at the edge by the opening is then no spike of land for the closing to reopen
@@ -134,6 +260,11 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
                            box, r)
         changed = _overlay(shapely.difference, morphed, sea, r)
     parts = _features(changed, r)
+    if kind == "water" and len(necks):
+        parts = _merge(parts, necks)
+    if window is not None and len(parts):
+        parts = parts[~shapely.dwithin(parts, window.boundary, NOISE * r)]
+    sea, box = whole, whole_box
     if not len(parts):
         return sea, []
     # smallest size on each part (its vertices and a point inside)
@@ -146,14 +277,20 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
     # a feature as wide as its own size is one a mesh resolves
     small = 2 * r <= smallest * (1 + 1e-9)
     parts, rep, smallest = parts[small], rep[small], smallest[small]
-    edge = _segments(shapely.boundary(sea))
-    edge_tree = shapely.STRtree(edge)
-    out, accept = [], []
-    for part, p, s in zip(parts, rep, smallest):
-        touched = _touched(part, tree, r)
+    # Every point an opening or closing of radius r changes lies within mitre x r of the old
+    # coast, so a part holds at most about that times its perimeter: a larger one is a buffer
+    # that lost a polygon (GEOS, on the demo at r = 56 m: the Gulf of Corinth, 1,358 km^2, and
+    # the Saronic Gulf went as "features"). Refused, and reported.
+    bogus = shapely.area(parts) > mitre * r * shapely.length(parts)
+    out = [{"kind": "buffer_error", "x": p.x, "y": p.y, "area": part.area, "extent": 0.0,
+            "size": float(s), "radius": r, "removed": False, "names": []}
+           for part, p, s in zip(parts[bogus], rep[bogus], smallest[bogus])]
+    parts, rep, smallest = parts[~bogus], rep[~bogus], smallest[~bogus]
+    accept = []
+    for part, p, s, (on_coast, ring_xy), touched in zip(
+            parts, rep, smallest, _old_coast(parts, edge_tree, r), _touched(parts, tree, r)):
         if kind == "water" and _is_strait(touched, s, protected):
             continue
-        on_coast, ring_xy = _old_coast(part, edge_tree, r)
         cuts = _runs(~on_coast)
         # a neck of land is cut twice: removing it would open a channel through the land
         neck = kind == "land" and cuts >= 2
@@ -184,6 +321,36 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines):
     return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out
 
 
+def _necks(sea, eroded, r, edge_tree) -> np.ndarray:
+    """Necks of water narrower than 2 r: the parts that the opening with round joins removes
+    and that are cut in two or more places. A mitred opening gives back a neck whose two sides
+    are wedges pointing at it (each wedge's tip regrows with its mitre: the mouth of a bay of
+    GSHHS i at lon 26.54, lat 39.01, 290 m wide under a size of 1.5 km); round joins regrow
+    no tip, but cut every corner, so only what they cut twice is taken."""
+    rounded = _valid(shapely.buffer(eroded, r, quad_segs=NECK_QUAD_SEGS))
+    parts = _features(_overlay(shapely.difference, sea, rounded, r), r)
+    # a neck holds both wedges' rounded tips; most cut corners are obtuse, far smaller
+    parts = parts[shapely.area(parts) > NECK_AREA * r ** 2]
+    return parts[_cut_runs(parts, edge_tree, r) >= 2]
+
+
+def _merge(parts, more) -> np.ndarray:
+    """``parts`` and ``more``, each of ``more`` that overlaps some of ``parts`` merged with them."""
+    tree = shapely.STRtree(parts)
+    a, b = tree.query(more, predicate="intersects")
+    if not len(a):
+        return np.concatenate([parts, more])
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n, m = len(parts), len(more)
+    graph = coo_matrix((np.ones(len(a)), (b, n + a)), shape=(n + m, n + m))
+    _, label = connected_components(graph, directed=False)
+    every = np.concatenate([parts, more])
+    return np.array([shapely.union_all(every[label == k]) for k in np.unique(label)],
+                    dtype=object)
+
+
 def _valid(polygons):
     """A buffer's output made valid: mitred buffers can cross themselves (one did on GSHHS c
     Indonesia at r = 6.3 km)."""
@@ -206,18 +373,29 @@ def _overlay(op, a, b, r):
 
 def _features(changed, r) -> np.ndarray:
     """The parts of an opening's or closing's change that are features, not scraps of the
-    buffer's rounding along the coast (thinner than NOISE * r)."""
+    buffer's rounding along the coast (thinner than 2 NOISE r: GEOS simplifies a buffer's input
+    by 0.01 r, and a removed part is grown by NOISE r)."""
     parts = shapely.get_parts(changed)
-    parts = parts[shapely.area(parts) > 0]
-    # a part's mean thickness is about 2 area / perimeter: a cheap first sieve
-    parts = parts[2 * shapely.area(parts) > NOISE * r * shapely.length(parts)]
-    return parts[~shapely.is_empty(shapely.buffer(parts, -NOISE * r / 2))]
+    # a feature holds a disc of radius NOISE r: a cheap first sieve
+    parts = parts[shapely.area(parts) > math.pi * (NOISE * r) ** 2]
+    # Each part opened by NOISE * r and split again: a strip of rounding can hang on a
+    # feature (one 40 km long on a fjord of GSHHS l at lon -87.5, lat 76.6, r = 2 km, whose mean
+    # thickness it made look like a scrap's, and the fjord was kept)
+    sharp = {"join_style": "mitre", "mitre_limit": 100.0}
+    opened = shapely.buffer(shapely.buffer(parts, -NOISE * r, **sharp), NOISE * r, **sharp)
+    parts = shapely.get_parts(opened)
+    return parts[shapely.area(parts) > math.pi * (NOISE * r) ** 2]
 
 
-def _touched(part, tree, r) -> set:
+def _touched(parts, tree, r) -> list[set]:
+    """The coastlines (positions in the tree) within NOISE r of each part, in one query."""
     if tree is None:
-        return set()
-    return set(tree.query(part, predicate="dwithin", distance=NOISE * r).tolist())
+        return [set() for _ in parts]
+    part, line = tree.query(parts, predicate="dwithin", distance=NOISE * r)
+    out = [set() for _ in parts]
+    for a, b in zip(part.tolist(), line.tolist()):
+        out[a].add(b)
+    return out
 
 
 def _is_strait(touched: set, size: float, protected) -> bool:
@@ -227,13 +405,49 @@ def _is_strait(touched: set, size: float, protected) -> bool:
                and size <= STRAIT_SLACK * size_min for a, b, size_min in protected)
 
 
-def _old_coast(part, edge_tree, r):
-    """The boundary of a part sampled at r / 8, and which samples lie on the sea's boundary
-    before the change (the old coast; the others are on the cut lines, the new coast)."""
-    ring = shapely.segmentize(shapely.get_exterior_ring(part), r / 8)
-    xy = shapely.get_coordinates(ring)[:-1]
-    _, d = edge_tree.query_nearest(shapely.points(xy), return_distance=True, all_matches=False)
-    return d <= NOISE * r / 2, xy
+def _old_coast(parts, edge_tree, r) -> list:
+    """The boundary of every part sampled at r / 8, and which samples lie on the sea's boundary
+    before the change (the old coast; the others are on the cut lines, the new coast): a list
+    of ``(on_coast, xy)``, in one query."""
+    if not len(parts):
+        return []
+    rings = shapely.segmentize(shapely.get_exterior_ring(parts), r / 8)
+    xy, which = shapely.get_coordinates(rings, return_index=True)
+    last = np.r_[which[1:] != which[:-1], True]
+    xy, which = xy[~last], which[~last]
+    (hit, _), d = edge_tree.query_nearest(shapely.points(xy), return_distance=True,
+                                          all_matches=False)
+    on = np.zeros(len(xy), bool)
+    on[hit] = d <= NOISE * r / 2
+    cut = np.cumsum(np.bincount(which, minlength=len(parts)))[:-1]
+    return list(zip(np.split(on, cut), np.split(xy, cut)))
+
+
+def _cut_runs(parts, edge_tree, r) -> np.ndarray:
+    """:func:`_runs` of the cut lines (not the old coast) of every part, in one query (one
+    query per part took 36 of 119 s on GSHHS i Indonesia, 115,722 corners cut by the round
+    opening)."""
+    if not len(parts):
+        return np.zeros(0, np.int64)
+    rings = shapely.segmentize(shapely.get_exterior_ring(parts), r / 4)
+    xy, which = shapely.get_coordinates(rings, return_index=True)
+    first = np.r_[True, which[1:] != which[:-1]]
+    last = np.r_[which[1:] != which[:-1], True]
+    xy, which, first = xy[~last], which[~last], first[~last]
+    (hit, _), d = edge_tree.query_nearest(shapely.points(xy), return_distance=True,
+                                          all_matches=False)
+    cut = np.zeros(len(xy), bool)
+    cut[hit] = d > NOISE * r / 2
+    # the point before each one along its ring (the last for the first)
+    start = np.flatnonzero(first)
+    end = np.r_[start[1:], len(xy)] - 1
+    prev = np.arange(len(xy)) - 1
+    prev[start] = end
+    starts = cut & ~cut[prev]
+    runs = np.bincount(which[starts], minlength=len(parts))
+    whole = np.bincount(which, weights=cut, minlength=len(parts)) == np.bincount(
+        which, minlength=len(parts))
+    return np.where(whole & (runs == 0), 1, runs)
 
 
 def _runs(flags: np.ndarray) -> int:
@@ -271,7 +485,7 @@ def strait_sides(config, inputs) -> list[tuple[np.ndarray, np.ndarray, float]]:
             if criteria.of(f).is_width for a, b in criteria.of(f).shores(f, inputs.sets)]
 
 
-def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
+def coast_moved(before, after, removed, size_at, spacing: float, cut=None) -> dict:
     """How far the coast moved between two versions, outside removed features: the Hausdorff
     distance between the two coasts, relative to the local size.
 
@@ -280,12 +494,16 @@ def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
     before, after : shapely geometry
         The coast as read and the coast meshed (lines, CRS units).
     removed : shapely geometry or None
-        The removed features (polygons): points of either coast within them (the cut lines of
-        the new coast run along their edges) are left out.
+        The removed features (polygons): points of the coast as read within them are left out.
     size_at : callable
         ``size_at(x, y) -> ndarray``, the size field (CRS units).
     spacing : float
         Both coasts are sampled at least this finely (CRS units).
+    cut : shapely geometry, optional
+        The coast after the features were removed, before coarsening (lines): where a feature
+        went, the meshed coast follows its cut line, which is no coast as read; each point of
+        the meshed coast is measured to the nearer of the two. Without it, points of the
+        meshed coast within ``removed`` are left out.
 
     Returns
     -------
@@ -295,10 +513,10 @@ def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
         many were compared).
     """
     worst = {"max_relative": 0.0, "max": 0.0, "x": None, "y": None, "points": 0}
-    for a, b in ((before, after), (after, before)):
+    for a, b, extra in ((before, after, None), (after, before, cut)):
         xy = shapely.get_coordinates(shapely.segmentize(a, spacing))
         pts = shapely.points(xy)
-        if removed is not None and not removed.is_empty:
+        if removed is not None and not removed.is_empty and (a is before or cut is None):
             # an index over the removed parts: one dwithin against the whole multipolygon per
             # point took 3.8 s on the demo
             hit, _ = shapely.STRtree(shapely.get_parts(removed)).query(
@@ -309,6 +527,8 @@ def coast_moved(before, after, removed, size_at, spacing: float) -> dict:
         if not len(xy):
             continue
         segments = _segments(b)
+        if extra is not None and not extra.is_empty:
+            segments = np.concatenate([segments, _segments(extra)])
         tree = shapely.STRtree(segments)
         _, d = tree.query_nearest(pts, return_distance=True, all_matches=False)
         rel = d / size_at(xy[:, 0], xy[:, 1])
