@@ -139,6 +139,17 @@ def test_element_counts_grow_with_n_and_the_outputs_exist(paper, quick):
     assert "## Table 2: the paper's elements beside ours" in text and domain.title in text
 
 
+def test_quick_meshes_have_no_sliver_and_keep_the_coast_within_the_tolerance(paper, quick):
+    """Issue 13 on real coastlines (GSHHS c): no triangle below gamma 0.3 at any N, and the
+    kept coast within the coarsening tolerance of the input."""
+    for n in paper.NS:
+        report = json.loads((quick / MESHED / f"n{n}" / "mesh.json").read_text())
+        meshed = report["slivers"]["meshed"]
+        assert meshed["below"] == 0 and meshed["min_gamma"] >= 0.3, (n, meshed["worst"][:3])
+        moved = report["geometry"]["coast_moved"]
+        assert moved["max_relative"] <= moved["tolerance_relative"], (n, moved)
+
+
 TABLE_1_AS_PRINTED = {
     # domain: (f0 small, f0 large, delta0 min, delta0 max, f1 small, f1 large, delta1 min,
     # delta1 max), transcribed from the paper's Table 1 (shared/PAPER.md), no unit
