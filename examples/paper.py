@@ -264,10 +264,11 @@ def reach_km(domain: Domain, n: int, params: str, sizes: float = 1.0) -> float:
 
 def config_text(domain: Domain, n: int, gshhs: str | None = None,
                 resolution: float | None = None, sizes: float = 1.0,
-                params: str = "tuned") -> str:
+                params: str = "tuned", nest: bool = True) -> str:
     """The TOML config of a domain with ``n`` elements across (0: the background field only),
     with the ramps of ``params`` (see :data:`PARAMS`); ``sizes`` multiplies every tuned ramp
-    length (the printed ramps are always as printed)."""
+    length (the printed ramps are always as printed); ``nest=False`` sets ``[grid] finest`` to
+    the resolution (see :func:`run`)."""
     resolution = resolution or domain.resolution
     gshhs = gshhs or domain.gshhs
     grid = stereographic_grid(domain, resolution)
@@ -300,6 +301,9 @@ def config_text(domain: Domain, n: int, gshhs: str | None = None,
         f"lonlat_bounds = {list(domain.lonlat_bounds)}",
         f"resolution = {float(resolution)!r}",
     ]
+    if not nest:
+        lines += ["# nesting off: its windows would not fit in memory (status.json says why)",
+                  f"finest = {float(resolution)!r}"]
     if params != "tuned" and reach_km(domain, n, params) > domain.halo_cap:
         lines += [f"# the cut-off reaches {reach_km(domain, n, params):,.0f} km: halo capped "
                   f"(distances below {domain.halo_cap:g} km stay exact)",
@@ -386,6 +390,7 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
     too, but only where the folder holds a finished run of this very config and build.
     """
     from rasterfield.config import load_config
+    from rasterfield.grid import GridError
     from rasterfield.pipeline import build
 
     folder = out / params / domain.key / f"n{n}"
@@ -400,11 +405,24 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
         path = folder / "config.toml"
         if not path.is_file() or path.read_text() != text:
             _write_atomic(path, text)
+        nesting_off = None
         if not (folder / "build.json").is_file() or not _reusable(folder, path):
-            build(load_config(path), folder, plot=False)
+            try:
+                build(load_config(path), folder, plot=False)
+            except GridError as e:
+                # a printed ramp can ask for sizes far below the grid almost everywhere: the
+                # nested windows then exceed the memory; build without them, and say so
+                if "nested window" not in str(e):
+                    raise
+                nesting_off = str(e)
+                _write_atomic(path, config_text(domain, n, gshhs, resolution,
+                                                QUICK_SIZES if quick else 1.0, params,
+                                                nest=False))
+                build(load_config(path), folder, plot=False)
         predicted = predicted_elements(folder)
         capped = params != "tuned" and reach_km(domain, n, params) > domain.halo_cap
         status = {"predicted": predicted, "halo_capped": capped,
+                  **({"nesting_off": nesting_off} if nesting_off else {}),
                   "max_coast_distance_km": max_sea_value(folder / "criteria" / "coast.tif")
                   / 1000.0}
         if predicted > max_elements:
@@ -978,6 +996,8 @@ def _cell(res: dict | None) -> str:
     """One run in the Table 2 comparison."""
     if res is None:
         return "-"
+    if res.get("nesting_off"):
+        return _cell({k: v for k, v in res.items() if k != "nesting_off"}) + " (not nested)"
     if "refused" in res:
         return f"not meshed: predicts {res['predicted']:,.0f}"
     if "error" in res:
@@ -1018,7 +1038,9 @@ def table2_section(all_runs: dict) -> list[str]:
             "*Predicts*: the triangles the build's size field asks for, the sum over sea "
             "cells of cell area / (sqrt(3)/4 size^2) (an equilateral triangle of side size "
             "per sqrt(3)/4 size^2); a run predicting more than `--max-elements` is built but "
-            "not meshed.", ""]
+            "not meshed. *Not nested*: the nested refinement windows of that build would not "
+            "fit in memory (its `status.json` has the message), so it was built with "
+            "`[grid] finest` = the resolution.", ""]
     return out
 
 
