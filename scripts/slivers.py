@@ -64,15 +64,12 @@ def read_msh(path: Path):
 
 def diagnose(folder: Path, config_path: Path | None = None) -> dict:
     """The slivers of the mesh in ``folder`` (see the module docstring)."""
-    from rasterfield.coastclean import strait_sides
     from rasterfield.config import as_config
     from rasterfield.geometry import _coast_of, sea_polygons
-    from rasterfield.inputs import prepare, without
     from rasterfield.io.geotiff import read_geotiff
     from rasterfield.mesh_report import sliver_sites
-    from rasterfield.geometry import sea_geometry
+    from rasterfield.meshing import mesh_geometry
     from rasterfield.nesting import composite, read_levels
-    from rasterfield.pipeline import ISLANDS_DROPPED
 
     report = json.loads((folder / "mesh.json").read_text())
     config = as_config(config_path or (folder / "config.toml" if (folder / "config.toml").exists()
@@ -85,14 +82,7 @@ def diagnose(folder: Path, config_path: Path | None = None) -> dict:
         return composite(levels, x, y)
 
     t0 = time.perf_counter()
-    inputs = prepare(config)
-    dropped = built.get("islands", {}).get("dropped_ids", [])
-    if dropped:
-        inputs = without(inputs, inputs.coastlines.index(dropped), ISLANDS_DROPPED)
-    geometry = sea_geometry(inputs.coastlines, size, grid, config.mesh.bounds,
-                            config.mesh.min_island_area, config.mesh.coarsen,
-                            straits=strait_sides(config, inputs),
-                            corner_angle=config.mesh.corner_angle or None)
+    inputs, geometry, _ = mesh_geometry(config, folder, built, size, grid)  # as meshing did
     geometry_s = time.perf_counter() - t0
     coast_in = _coast_of(sea_polygons(inputs.coastlines, geometry.bounds), geometry.bounds)
     xy, triangles, coast, curve, open_ = read_msh(folder / "mesh.msh")

@@ -124,23 +124,31 @@ def set_members(inputs) -> list[int]:
                                      *map(np.asarray, inputs.sets.values())])).tolist()
 
 
+def mesh_geometry(config, src: Path, built: dict, size, grid):
+    """The sea geometry gmsh meshes for the build in ``src`` (``built``: its build.json; its
+    base size grid): the config's coastlines without the islands the build dropped for their
+    size (the mesh and the field see one set), judged against the nested sizes, set members
+    kept. Returns ``(inputs, geometry, dropped_ids)``."""
+    inputs = prepare(config)
+    dropped = built.get("islands", {}).get("dropped_ids", [])
+    if dropped:
+        inputs = without(inputs, inputs.coastlines.index(dropped), ISLANDS_DROPPED)
+    geometry = sea_geometry(inputs.coastlines, size, grid, config.mesh.bounds,
+                            config.mesh.min_island_area, config.mesh.coarsen,
+                            straits=strait_sides(config, inputs),
+                            corner_angle=config.mesh.corner_angle or None,
+                            mesh_size_at=nested_size_at(src, built, size, grid),
+                            keep=set_members(inputs))
+    return inputs, geometry, dropped
+
+
 def _mesh(config, src: Path, stage: Path, background, algorithm, window, export, timings,
           figures: bool = True) -> dict:
     """Mesh from the build in ``src``, writing the mesh files into ``stage``."""
     size, grid = read_geotiff(src / layout.SIZE_TIF)
     built = json.loads((src / layout.BUILD_JSON).read_text())
     with timings.stage("geometry"):
-        inputs = prepare(config)
-        # the islands the build dropped for their size: the mesh and the field see one set
-        dropped = built.get("islands", {}).get("dropped_ids", [])
-        if dropped:
-            inputs = without(inputs, inputs.coastlines.index(dropped), ISLANDS_DROPPED)
-        geometry = sea_geometry(inputs.coastlines, size, grid, config.mesh.bounds,
-                                config.mesh.min_island_area, config.mesh.coarsen,
-                                straits=strait_sides(config, inputs),
-                                corner_angle=config.mesh.corner_angle or None,
-                                mesh_size_at=nested_size_at(src, built, size, grid),
-                                keep=set_members(inputs))
+        inputs, geometry, dropped = mesh_geometry(config, src, built, size, grid)
     for c in geometry.close[:5]:
         log.warning("coastlines %s and %s are %.4g apart at x=%.6g, y=%.6g, where the size is "
                     "%.4g: their 1D meshes may cross (a strait or group field there resolves it)",
