@@ -399,7 +399,10 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
     resolution = domain.resolution * (QUICK_COARSENING if quick else 1.0)
     text = config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0, params)
     if resume and not reuse:
-        reuse = _finished(folder, text, mesh)
+        # a run built without nesting (see below) holds that config
+        reuse = any(_finished(folder, t, mesh) for t in (
+            text, config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0,
+                              params, nest=False)))
     if not reuse:
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / "config.toml"
