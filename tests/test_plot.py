@@ -152,3 +152,47 @@ def test_compare_histogram_says_when_it_is_clipped(tmp_path, outlier):
     else:
         assert hist.get_title() == "all errors"
     assert fig.axes[0].get_xlabel() == "x (km)"
+
+
+def test_triangle_image_matches_the_triangle_finder_at_every_pixel_centre():
+    # reference: matplotlib's trapezoid-map triangle finder at each pixel centre
+    from matplotlib.tri import Triangulation
+    from scipy.spatial import Delaunay
+
+    from rasterfield.plot import triangle_image
+
+    rng = np.random.default_rng(3)
+    xy = np.vstack([rng.uniform(0, 50, (400, 2)), [[0, 0], [50, 0], [0, 50], [50, 50]]])
+    xy[:, 1] *= 0.6  # a 50 x 30 box
+    triangles = Delaunay(xy).simplices
+    values = rng.uniform(0, 1, len(triangles))
+    # beyond the mesh: NaN there; no pixel centre on a vertex or an edge (a tie)
+    box, shape = (-5.13, -3.07, 55.21, 33.11), (90, 150)
+    image = triangle_image(xy, triangles, values, box, shape, chunk=500)  # many chunks
+    cx = box[0] + (np.arange(shape[1]) + 0.5) * (box[2] - box[0]) / shape[1]
+    cy = box[3] - (np.arange(shape[0]) + 0.5) * (box[3] - box[1]) / shape[0]
+    gx, gy = np.meshgrid(cx, cy)
+    found = Triangulation(xy[:, 0], xy[:, 1], triangles).get_trifinder()(gx, gy)
+    expected = np.where(found >= 0, values[found], np.nan)
+    assert np.isnan(image).sum() == np.isnan(expected).sum() > 0
+    agree = np.isclose(image, expected) | (np.isnan(image) & np.isnan(expected))
+    assert agree.all()
+
+
+def test_a_large_mesh_is_drawn_as_an_image_of_its_triangles(tmp_path):
+    crs = _utm_grid().crs
+    n = 60  # a 60 x 60 lattice of squares, each cut in two: 7,200 right isosceles triangles
+    leg = 500.0
+    gx, gy = np.meshgrid(np.arange(n + 1), np.arange(n + 1))
+    xy = np.column_stack([gx.ravel(), gy.ravel()]) * leg + (500_000, 4_000_000)
+    k = (gy[:-1, :-1] * (n + 1) + gx[:-1, :-1]).ravel()
+    triangles = np.vstack([np.column_stack([k, k + 1, k + n + 1]),
+                           np.column_stack([k + 1, k + n + 2, k + n + 1])])
+    fig = plot_mesh(tmp_path / "mesh.png", xy, triangles, crs, edges_below=1000)
+    ax = fig.axes[0]
+    image = next(a for a in ax.get_children() if isinstance(a, AxesImage))
+    data = np.asarray(image.get_array())
+    # every pixel is inside the square mesh: all coloured by the one circumradius
+    assert data.shape[0] > 100 and data.shape[1] > 100
+    np.testing.assert_allclose(data, np.log10(leg * np.sqrt(2) / 2 / 1000))
+    assert not ax.collections or not any(c.get_array() is not None for c in ax.collections)

@@ -136,19 +136,31 @@ def plot_mesh(path, xy: np.ndarray, triangles: np.ndarray, crs, geometry=None, w
     else:
         ax, hist = fig.add_subplot(), None
     ax.set_facecolor(LAND)
+    image = None
     if shown.any():
-        kw = {}
+        colour = np.log10(radius_km[shown])
+        kw = dict(vmin=colour.min(), vmax=colour.max())
         if size_range is not None:
             kw = dict(vmin=math.log10(size_range[0]), vmax=math.log10(size_range[1]))
-        im = ax.tripcolor(xy[:, 0] * km, xy[:, 1] * km, triangles[shown],
-                          facecolors=np.log10(radius_km[shown]), cmap="viridis",
-                          edgecolors="k" if shown.sum() < edges_below else "none",
-                          linewidth=0.05, rasterized=True, **kw)
+        if shown.sum() < edges_below:
+            im = ax.tripcolor(xy[:, 0] * km, xy[:, 1] * km, triangles[shown],
+                              facecolors=colour, cmap="viridis", edgecolors="k",
+                              linewidth=0.05, rasterized=True, **kw)
+        else:  # no edges drawn: an image of the triangles, filled at the figure's pixels
+            image = im = ax.imshow(np.full((1, 1), np.nan), origin="upper",
+                                   extent=(box[0], box[2], box[1], box[3]),
+                                   cmap="viridis", interpolation="nearest", **kw)
         fig.colorbar(im, ax=ax, shrink=0.8, label="log10 circumradius (km)")
     if geometry is not None:
         coast = [piece.xy * km for piece in geometry.pieces if piece.kind == "coast"]
         _draw_lines(ax, coast, 0.4)
     _frame(ax, box, crs, km)
+    if image is not None:
+        ax.apply_aspect()
+        pos = ax.get_position()
+        width, height = fig.get_size_inches() * fig.dpi
+        pixels = (max(1, round(pos.height * height)), max(1, round(pos.width * width)))
+        image.set_data(triangle_image(xy * km, triangles[shown], colour, box, pixels))
     ax.set_title(title or f"Mesh: {int(shown.sum()):,} triangles"
                           + (" in the window" if window is not None else "")
                           + "; grey: land, not meshed", fontsize=9)
@@ -156,6 +168,54 @@ def plot_mesh(path, xy: np.ndarray, triangles: np.ndarray, crs, geometry=None, w
         _quality_histogram(hist, np.asarray(quality, dtype=float))
     _save(fig, path, tight=True)
     return fig
+
+
+def triangle_image(xy: np.ndarray, triangles: np.ndarray, values: np.ndarray, box,
+                   shape: tuple[int, int], chunk: int = 4_000_000) -> np.ndarray:
+    """Image of flat-coloured triangles: at every pixel centre, ``values`` of a triangle that
+    holds it (NaN where none does).
+
+    ``box`` (xmin, ymin, xmax, ymax) is the image's extent in the units of ``xy``, ``shape``
+    (rows, cols) its pixels, row 0 at ymax. Each triangle is tested at the pixel centres of
+    its bounding box (``chunk`` such tests at a time), so the work is about the pixels covered,
+    whatever the number of triangles: what :func:`plot_mesh` draws for meshes too large to draw
+    as polygons (matplotlib builds one Path per triangle and draws each).
+    """
+    ny, nx = shape
+    xmin, ymin, xmax, ymax = box
+    # pixel coordinates: pixel (r, c) has its centre at (c, r)
+    px = (np.asarray(xy[:, 0], float) - xmin) * (nx / (xmax - xmin)) - 0.5
+    py = (ymax - np.asarray(xy[:, 1], float)) * (ny / (ymax - ymin)) - 0.5
+    tx, ty = px[triangles], py[triangles]
+    c0 = np.clip(np.ceil(tx.min(axis=1)), 0, nx).astype(np.int64)
+    c1 = np.clip(np.floor(tx.max(axis=1)) + 1, 0, nx).astype(np.int64)
+    r0 = np.clip(np.ceil(ty.min(axis=1)), 0, ny).astype(np.int64)
+    r1 = np.clip(np.floor(ty.max(axis=1)) + 1, 0, ny).astype(np.int64)
+    w, h = np.maximum(c1 - c0, 0), np.maximum(r1 - r0, 0)
+    count = w * h
+    out = np.full(shape, np.nan)
+    ends = np.cumsum(count)
+    start = 0
+    while start < len(triangles):
+        # the triangles whose tests fit in one chunk (at least one)
+        stop = max(start + 1, int(np.searchsorted(ends, ends[start] - count[start] + chunk)))
+        t = np.arange(start, stop)
+        n = count[t]
+        k = np.repeat(t, n)
+        offset = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        col = c0[k] + offset % w[k]
+        row = r0[k] + offset // w[k]
+        inside = np.ones(len(k), bool)
+        sign = np.zeros(len(k))
+        for a, b in ((0, 1), (1, 2), (2, 0)):
+            # which side of edge a -> b the pixel centre is on; inside: the same for all three
+            e = ((tx[k, b] - tx[k, a]) * (row - ty[k, a])
+                 - (ty[k, b] - ty[k, a]) * (col - tx[k, a]))
+            inside &= (e * sign >= 0)
+            sign = np.where(sign == 0, np.sign(e), sign)
+        out[row[inside], col[inside]] = values[k[inside]]
+        start = stop
+    return out
 
 
 def plot_compare(path, points: np.ndarray, errors_px: dict, grid: Grid, coastlines=None,
@@ -209,7 +269,7 @@ def plot_compare(path, points: np.ndarray, errors_px: dict, grid: Grid, coastlin
     bins = np.linspace(-lim, lim, 101)
     for name, e in zip(names, finite):
         ax.hist(np.clip(e, -lim, lim), bins=bins, histtype="step", label=name)
-    ax.set_yscale("log")
+    _log_counts(ax)
     ax.set_xlabel("raster - exact (pixels)")
     ax.set_ylabel("points")
     ax.legend(fontsize=7)
@@ -370,10 +430,20 @@ def _degrees(value, hemispheres, step) -> str:
     return f"{abs(value):.{decimals}f}\N{DEGREE SIGN}{side if abs(value) > 1e-9 else ''}"
 
 
+def _log_counts(ax):
+    """A log y axis of counts with plain labels (1,000, 10,000): matplotlib's default labels
+    (10^k) are mathtext, which cost 0.3 s of a 150,000-triangle mesh figure's 0.8 s."""
+    from matplotlib.ticker import FuncFormatter, LogFormatter
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}" if v >= 1 else f"{v:g}"))
+    ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
+
+
 def _quality_histogram(ax, quality):
     """Histogram of gamma in [0, 1] (log counts) with the :data:`QUALITY_LINE`."""
     ax.hist(quality, bins=np.linspace(0, 1, 51), color="0.4")
-    ax.set_yscale("log")
+    _log_counts(ax)
     ax.axvline(QUALITY_LINE, color="tab:red", lw=1, ls="--")
     poor = int(np.count_nonzero(quality < QUALITY_LINE))
     share = poor / max(len(quality), 1)
