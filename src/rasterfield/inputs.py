@@ -20,6 +20,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -351,6 +352,16 @@ def plan_windows(inputs: Inputs, full_halo: bool = False, only=None) -> tuple[di
         if not full_halo:
             pieces, piece_of = _pieces(inputs.source_lines)
     k_max = scale_max(grid)
+    known = {}
+
+    def far(box, members):
+        # fields of one box and one set of coastlines (a proximity field's and the distance to
+        # all coastlines) ask for the same halo
+        key = (box, id(members))
+        if key not in known:
+            known[key] = _source_halo(grid, box, pieces, piece_of, members, sys.maxsize)
+        return known[key]
+
     for fc in config.fields:
         c = criteria.of(fc)
         if only is not None and fc.name not in only:
@@ -378,11 +389,11 @@ def plan_windows(inputs: Inputs, full_halo: bool = False, only=None) -> tuple[di
             continue
         array = box
         for m in members:
-            halo = _source_halo(grid, box, pieces, piece_of, m, cells)
+            halo = min(cells, far(box, m))
             array = array | Box.bounding(box.grown(halo).clip(boxes[m]))
         windows[fc.name] = FieldWindow(box, array)
         if c.reads_all(fc):
-            halo = _source_halo(grid, box, pieces, piece_of, everything, cells)
+            halo = min(cells, far(box, everything))
             all_array = all_array | array | Box.bounding(box.grown(halo).clip(boxes))
     return windows, all_array
 
@@ -392,7 +403,7 @@ def _grown(box: Box, cells: int) -> Box:
     return EMPTY if box.empty else box.grown(cells)
 
 
-EDGE_SAMPLES = 256
+EDGE_SAMPLES = 64
 """Samples along each side of a box at most, in :func:`_source_halo`."""
 
 
