@@ -20,8 +20,8 @@ from rasterfield.geometry import GeometryError, Piece, SeaGeometry, sea_geometry
 from rasterfield.grid import Grid
 from rasterfield.io.structured import write_structured
 from rasterfield.gmsh_driver import mesh_sea
-from rasterfield.mesh_report import (MeshError, _coast_nodes, _cut_reason, _graph, _layers,
-                                     check_boundary, format_report)
+from rasterfield.mesh_report import (MeshError, _coast_nodes, _cut_reason, _graph, _hops,
+                                     _layers, check_boundary, format_report)
 from rasterfield.meshing import run_mesh
 
 CRS = "EPSG:32634"
@@ -291,6 +291,38 @@ def test_coasts_closer_than_the_size_are_refined_until_their_1d_meshes_do_not_cr
     p, q, r = (xy[tri[:, k]] for k in range(3))
     signed = (q - p)[:, 0] * (r - p)[:, 1] - (q - p)[:, 1] * (r - p)[:, 0]
     assert (signed > 0).all() or (signed < 0).all()
+
+
+def test_hops_equal_scipy_shortest_paths_on_random_graphs():
+    # reference: scipy's unweighted Dijkstra on the subgraph of the allowed nodes
+    from types import SimpleNamespace
+
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    rng = np.random.default_rng(5)
+    for trial in range(30):
+        n = int(rng.integers(5, 200))
+        edges = np.unique(np.sort(rng.integers(0, n, (2 * n, 2)), axis=1), axis=0)
+        edges = edges[edges[:, 0] != edges[:, 1]]
+        allowed = rng.random(n) < 0.8
+        src = rng.choice(n, 3, replace=False)
+        dst = rng.choice(n, 3, replace=False)
+        dst = dst[allowed[dst]]
+        got = _hops(_graph(SimpleNamespace(xy=np.zeros((n, 2))), edges), allowed, src, dst)
+        keep = np.flatnonzero(allowed)
+        where = np.full(n, -1)
+        where[keep] = np.arange(keep.size)
+        e = edges[allowed[edges].all(axis=1)]
+        g = sparse.coo_matrix((np.ones(len(e)), (where[e[:, 0]], where[e[:, 1]])),
+                              shape=(keep.size, keep.size))
+        starts = where[src[allowed[src]]]
+        if not starts.size or not dst.size:
+            assert got is None
+            continue
+        d = csgraph.dijkstra(g, directed=False, unweighted=True, indices=starts, min_only=True)
+        best = d[where[dst]].min()
+        assert got == (int(best) if np.isfinite(best) else None), trial
 
 
 def test_layers_count_from_the_two_coasts_of_the_section_not_an_island_between(tmp_path):

@@ -26,14 +26,11 @@ reported for each:
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import shapely
-from scipy import sparse
-from scipy.sparse import csgraph
 
 from rasterfield import criteria
 from rasterfield.config import Config
@@ -324,10 +321,37 @@ def _shore_nodes(mesh: Mesh, geometry: SeaGeometry, inputs, ids, p_ids, s_ids):
     return p_nodes, s_nodes
 
 
-def _graph(mesh: Mesh, edges: np.ndarray) -> sparse.csr_matrix:
+def _graph(mesh: Mesh, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh's nodes and edges (each once) as adjacency lists in CSR form: ``(indptr,
+    indices)``, the neighbours of node k being ``indices[indptr[k]:indptr[k + 1]]``."""
     n = len(mesh.xy)
-    ones = np.ones(len(edges), np.int8)
-    return sparse.coo_matrix((ones, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
+    a = np.concatenate([edges[:, 0], edges[:, 1]])
+    b = np.concatenate([edges[:, 1], edges[:, 0]])
+    indptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(a, minlength=n), out=indptr[1:])
+    return indptr, b[np.argsort(a, kind="stable")]
+
+
+def _hops(graph, allowed: np.ndarray, src: np.ndarray, dst: np.ndarray) -> int | None:
+    """Fewest edges from a node of ``src`` to a node of ``dst`` through ``allowed`` nodes
+    (bool, per node; breadth first, one frontier at a time), None if none connects."""
+    indptr, indices = graph
+    seen = ~allowed
+    goal = np.zeros(len(allowed), bool)
+    goal[dst] = True
+    frontier = np.unique(src[allowed[src]])
+    seen[frontier] = True
+    hops = 0
+    while frontier.size:
+        if goal[frontier].any():
+            return hops
+        count = indptr[frontier + 1] - indptr[frontier]
+        at = np.repeat(indptr[frontier] - np.cumsum(count) + count, count) + np.arange(count.sum())
+        frontier = np.unique(indices[at][~seen[indices[at]]])
+        seen[frontier] = True
+        hops += 1
+    return None
+
 
 def _coast_nodes(mesh: Mesh, geometry: SeaGeometry, coastline_ids) -> np.ndarray:
     """Mesh nodes on the coast pieces that run along any of these coastlines."""
@@ -352,13 +376,7 @@ def _layers(graph, xy, port_nodes, starboard_nodes, p, s) -> int | None:
     # the nodes nearest the section's ends are in, even where the corridor misses the coast
     corridor[port_nodes[np.argmin(np.hypot(*(xy[port_nodes] - p).T))]] = True
     corridor[starboard_nodes[np.argmin(np.hypot(*(xy[starboard_nodes] - s).T))]] = True
-    nodes = np.flatnonzero(corridor)
-    src = np.flatnonzero(np.isin(nodes, port_nodes))
-    dst = np.flatnonzero(np.isin(nodes, starboard_nodes))
-    sub = graph[nodes][:, nodes]
-    dist = csgraph.dijkstra(sub, directed=False, unweighted=True, indices=src, min_only=True)
-    best = dist[dst].min()
-    return int(best) if math.isfinite(best) else None
+    return _hops(graph, corridor, port_nodes, starboard_nodes[corridor[starboard_nodes]])
 
 def _cut_reason(xy, port_nodes, starboard_nodes, p, s) -> str:
     """Why :func:`_layers` found no path: a shore whose nearest mesh node lies outside the
