@@ -29,7 +29,10 @@ too small to resolve, mending slivers and narrow inlets, densifying close coastl
 Relocate2D optimisation pass; and the build's outputs (size.tif, criteria GeoTIFFs, .pos,
 .structured, PNGs) and the mesh report. The peer keeps every coastline point as a gmsh point.
 
-    python benchmarks/bench_mesh_peer.py
+Each process is run ``--repeat`` times (default 3), peer and rasterfield in turn, and the
+fastest of each is kept (the VM is shared: one slow run says nothing about the code).
+
+    python benchmarks/bench_mesh_peer.py [--repeat 3]
 """
 
 from __future__ import annotations
@@ -105,7 +108,25 @@ def _stages(timings: dict) -> str:
     return ", ".join(f"{k} {v:.2f}" for k, v in timings.items())
 
 
+def fastest(cmd, repeat: int, before=None) -> tuple[float, float, str]:
+    """The fastest of ``repeat`` runs of ``cmd`` (wall s, its CPU s, standard output);
+    ``before()`` runs ahead of each (a fresh output folder)."""
+    best = None
+    for _ in range(repeat):
+        if before is not None:
+            before()
+        got = run(cmd)
+        if best is None or got[0] < best[0]:
+            best = got
+    return best
+
+
 def main():
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    repeat = ap.parse_args().repeat
     here = Path(__file__).parent
     folder = here / "out" / "mesh_peer"
     folder.mkdir(parents=True, exist_ok=True)
@@ -119,15 +140,17 @@ def main():
     run([py, peer, str(configs["base"]), str(folder / "warm_peer.msh")])
     print(machine())
     print("load average before: %.2f %.2f %.2f" % os.getloadavg())
+    print(f"fastest of {repeat} runs of each process")
     rows, stages = [], []
     for label, cfg in configs.items():
-        peer_s, peer_cpu, stdout = run([py, peer, str(cfg), str(folder / f"peer_{label}.msh")])
+        peer_s, peer_cpu, stdout = fastest([py, peer, str(cfg), str(folder / f"peer_{label}.msh")],
+                                           repeat)
         peer_tri = int(stdout.split()[-1])
         for flags in ([], ["--no-figures"]):
             out = folder / f"rf_{label}{''.join(flags)}"
-            shutil.rmtree(out, ignore_errors=True)
-            rf_s, rf_cpu, _ = run([py, "-m", "rasterfield.cli", "-q", "mesh", str(cfg),
-                                   "--out", str(out), *flags])
+            rf_s, rf_cpu, _ = fastest([py, "-m", "rasterfield.cli", "-q", "mesh", str(cfg),
+                                       "--out", str(out), *flags], repeat,
+                                      lambda out=out: shutil.rmtree(out, ignore_errors=True))
             report = json.loads((out / "mesh.json").read_text())
             rows.append([label, f"rasterfield mesh {' '.join(flags)}(3 fields)", f"{rf_s:.2f}",
                          f"{rf_cpu:.2f}", f"{report['triangles']:,}",
