@@ -108,6 +108,9 @@ BAND_SPAN = 3
 """Each radius treats the coast whose half size lies between it and the radius this many steps
 of RADIUS_STEP above it (:func:`remove_thin_features`)."""
 
+WINDOW_REGROW = 3
+"""Times a band window is grown around the features that reach its edge (:func:`_treat`)."""
+
 REPEATS = 2
 """Times the opening and closing of a radius are redone around what the other one removed
 (and the opening once more)."""
@@ -231,12 +234,16 @@ def _around(features, r):
 
 
 def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None,
-           hairline=False):
+           hairline=False, regrow=WINDOW_REGROW):
     """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed;
     ``window``: only features inside it (a polygon; None: everywhere); ``hairline``: one of
-    the HAIRLINE_RADII, where necks are not looked for (the radii above find them)."""
+    the HAIRLINE_RADII, where necks are not looked for (the radii above find them). A feature
+    that reaches the window's edge is looked for again in the window grown around it, up to
+    ``regrow`` times (else a feature longer than the window, its size between two bands, was
+    treated by neither)."""
     if window is not None and window.is_empty:
         return sea, []
+    args = (mitre, box, size_at, tree, protected, coastlines)
     whole, whole_box = sea, box
     if window is not None:
         # the window's edge is no coast: features that reach it are left to the whole sea
@@ -263,7 +270,17 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
     if kind == "water" and len(necks):
         parts = _merge(parts, necks)
     if window is not None and len(parts):
-        parts = parts[~shapely.dwithin(parts, window.boundary, NOISE * r)]
+        at_edge = shapely.dwithin(parts, window.boundary, NOISE * r)
+        if at_edge.any() and regrow:
+            # each part's box grown by the margin and by its own length: a feature cut by the
+            # window is found whole after a few of these
+            b = shapely.bounds(parts[at_edge])
+            pad = BAND_MARGIN * r + np.maximum(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1])
+            grown = shapely.union_all([window, *shapely.box(b[:, 0] - pad, b[:, 1] - pad,
+                                                              b[:, 2] + pad, b[:, 3] + pad)])
+            return _treat(whole, r, kind, *args, window=grown, hairline=hairline,
+                          regrow=regrow - 1)
+        parts = parts[~at_edge]
     sea, box = whole, whole_box
     if not len(parts):
         return sea, []

@@ -347,7 +347,8 @@ def _hops(graph, allowed: np.ndarray, src: np.ndarray, dst: np.ndarray) -> int |
             return hops
         count = indptr[frontier + 1] - indptr[frontier]
         at = np.repeat(indptr[frontier] - np.cumsum(count) + count, count) + np.arange(count.sum())
-        frontier = np.unique(indices[at][~seen[indices[at]]])
+        near = indices[at]
+        frontier = np.unique(near[~seen[near]])
         seen[frontier] = True
         hops += 1
     return None

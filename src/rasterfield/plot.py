@@ -95,7 +95,8 @@ def plot_mesh(path, xy: np.ndarray, triangles: np.ndarray, crs, geometry=None, w
     window : (xmin, ymin, xmax, ymax), optional
         Zoom (CRS units): only triangles with their centroid inside are drawn.
     edges_below : int
-        Triangle edges are drawn when fewer triangles than this are shown.
+        Triangle edges are drawn when fewer triangles than this are shown; from this many on,
+        the triangles are drawn as an image (:func:`triangle_image`) at the figure's pixels.
     quality : ndarray (m,), optional
         gmsh's gamma per triangle (1 = equilateral); shown as a histogram with a line at
         :data:`QUALITY_LINE`, over all triangles (not only the window's).
@@ -205,14 +206,11 @@ def triangle_image(xy: np.ndarray, triangles: np.ndarray, values: np.ndarray, bo
         offset = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
         col = c0[k] + offset % w[k]
         row = r0[k] + offset // w[k]
-        inside = np.ones(len(k), bool)
-        sign = np.zeros(len(k))
-        for a, b in ((0, 1), (1, 2), (2, 0)):
-            # which side of edge a -> b the pixel centre is on; inside: the same for all three
-            e = ((tx[k, b] - tx[k, a]) * (row - ty[k, a])
-                 - (ty[k, b] - ty[k, a]) * (col - tx[k, a]))
-            inside &= (e * sign >= 0)
-            sign = np.where(sign == 0, np.sign(e), sign)
+        # which side of each edge a -> b the pixel centre is on: inside, the same for all three
+        e = [(tx[k, b] - tx[k, a]) * (row - ty[k, a]) - (ty[k, b] - ty[k, a]) * (col - tx[k, a])
+             for a, b in ((0, 1), (1, 2), (2, 0))]
+        inside = (((e[0] >= 0) & (e[1] >= 0) & (e[2] >= 0))
+                  | ((e[0] <= 0) & (e[1] <= 0) & (e[2] <= 0)))
         out[row[inside], col[inside]] = values[k[inside]]
         start = stop
     return out
