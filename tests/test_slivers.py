@@ -329,6 +329,7 @@ def test_a_fjord_longer_than_the_band_window_is_removed_whole():
     assert any(f["kind"] == "water" and f["removed"] for f in found)
     assert not shapely.contains_xy(out, 5000.0, np.linspace(1100, 8900, 40)).any()
     # with no second look (the code before), the fjord reaches the window's edge and stays
-    kept, _ = cc._treat(sea, 100.0, "water", mitre, box, size_at(S), None, [], None,
-                        window=window, regrow=0)
+    kept, _, cut = cc._treat_in(sea, 100.0, "water", mitre, box, size_at(S), None, [], None,
+                                window=window)
     assert shapely.contains_xy(kept, 5000.0, np.linspace(1100, 8900, 40)).all()
+    assert cut.contains(shapely.box(4980, 5000, 5020, 9000))  # where to look again

@@ -234,23 +234,36 @@ def _around(features, r):
 
 
 def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None,
-           hairline=False, regrow=WINDOW_REGROW):
+           hairline=False):
     """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed;
     ``window``: only features inside it (a polygon; None: everywhere); ``hairline``: one of
-    the HAIRLINE_RADII, where necks are not looked for (the radii above find them). A feature
-    that reaches the window's edge is looked for again in the window grown around it, up to
-    ``regrow`` times (else a feature longer than the window, its size between two bands, was
-    treated by neither)."""
-    if window is not None and window.is_empty:
-        return sea, []
+    the HAIRLINE_RADII, where necks are not looked for (the radii above find them). Features
+    that reach the window's edge are looked for again in windows grown around them, up to
+    :data:`WINDOW_REGROW` times (else a feature longer than its band's window, its size between
+    two bands, was treated at no radius)."""
     args = (mitre, box, size_at, tree, protected, coastlines)
+    sea, out, cut = _treat_in(sea, r, kind, *args, window=window, hairline=hairline)
+    for _ in range(WINDOW_REGROW):
+        if cut is None:
+            break
+        sea, more, cut = _treat_in(sea, r, kind, *args, window=cut, hairline=hairline)
+        out += more
+    return sea, out
+
+
+def _treat_in(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None,
+              hairline=False):
+    """:func:`_treat` in one window; also returns the boxes around the features that reach
+    its edge, grown by the margin and by their own length (None if there are none)."""
+    if window is not None and window.is_empty:
+        return sea, [], None
     whole, whole_box = sea, box
     if window is not None:
         # the window's edge is no coast: features that reach it are left to the whole sea
         sea = _overlay(shapely.intersection, sea, window, r)
         box = _overlay(shapely.intersection, box, window, r)
         if sea.is_empty:
-            return whole, []
+            return whole, [], None
     join = {"join_style": "mitre", "mitre_limit": mitre}
     edge = _segments(shapely.boundary(sea))
     edge_tree = shapely.STRtree(edge)
@@ -269,21 +282,9 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
     parts = _features(changed, r)
     if kind == "water" and len(necks):
         parts = _merge(parts, necks)
-    if window is not None and len(parts):
-        at_edge = shapely.dwithin(parts, window.boundary, NOISE * r)
-        if at_edge.any() and regrow:
-            # each part's box grown by the margin and by its own length: a feature cut by the
-            # window is found whole after a few of these
-            b = shapely.bounds(parts[at_edge])
-            pad = BAND_MARGIN * r + np.maximum(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1])
-            grown = shapely.union_all([window, *shapely.box(b[:, 0] - pad, b[:, 1] - pad,
-                                                              b[:, 2] + pad, b[:, 3] + pad)])
-            return _treat(whole, r, kind, *args, window=grown, hairline=hairline,
-                          regrow=regrow - 1)
-        parts = parts[~at_edge]
     sea, box = whole, whole_box
     if not len(parts):
-        return sea, []
+        return sea, [], None
     # smallest size on each part (its vertices and a point inside)
     rep = shapely.point_on_surface(parts)
     xy, which = shapely.get_coordinates(parts, return_index=True)
@@ -293,6 +294,16 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
     np.minimum.at(smallest, which, size_at(xy[:, 0], xy[:, 1]))
     # a feature as wide as its own size is one a mesh resolves
     small = 2 * r <= smallest * (1 + 1e-9)
+    cut = None
+    if window is not None:
+        # the window's edge cuts these: looked for again around them (if they could go)
+        at_edge = shapely.dwithin(parts, window.boundary, NOISE * r)
+        if (at_edge & small).any():
+            b = shapely.bounds(parts[at_edge & small])
+            pad = BAND_MARGIN * r + np.maximum(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1])
+            cut = shapely.union_all(shapely.box(b[:, 0] - pad, b[:, 1] - pad, b[:, 2] + pad,
+                                                b[:, 3] + pad))
+        small &= ~at_edge
     parts, rep, smallest = parts[small], rep[small], smallest[small]
     # Every point an opening or closing of radius r changes lies within mitre x r of the old
     # coast, so a part holds at most about that times its perimeter: a larger one is a buffer
@@ -318,7 +329,7 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
         if not neck:
             accept.append(part)
     if not accept:
-        return sea, out
+        return sea, out, cut
     # The buffers simplify their input by 1% of r, so a part's edge along the old coast is up
     # to that far off it. Hence each part is first opened by NOISE * r, which takes off the
     # strips of that rounding it drags along (one ran 1.4 km along the demo's domain edge and
@@ -335,7 +346,7 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
     # overlay leaves zero-area scraps where the part's edges ran along the sea's
     sea = shapely.MultiPolygon([p for p in shapely.get_parts(sea)
                                 if isinstance(p, shapely.Polygon) and p.area > 0])
-    return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out
+    return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out, cut
 
 
 def _necks(sea, eroded, r, edge_tree) -> np.ndarray:
