@@ -307,29 +307,3 @@ def test_a_part_larger_than_an_opening_can_remove_is_refused_as_a_buffer_error(m
     refused = [f for f in found if f["kind"] == "buffer_error"]
     assert refused and not any(f["removed"] for f in refused)
     assert max(f["area"] for f in refused) == pytest.approx(4000 * 10000, rel=1e-6)
-
-
-
-def test_a_fjord_longer_than_the_band_window_is_removed_whole():
-    import math
-
-    import rasterfield.coastclean as cc
-
-    # GSHHS l, lon -87.5, lat 76.6 (Table 1 read as degrees, N = 10): a water wedge 0-53 m
-    # wide and 8 km long whose size lay between two radius bands; a band's window held only
-    # its mouth, and a feature reaching a window's edge was left to no one (135 slivers)
-    fjord = shapely.box(4980, 1000, 5020, 9000)  # water 40 m wide, 8 km long
-    land = shapely.box(-1000, -1000, 11000, 9000).difference(fjord)
-    box = shapely.box(0, 0, 10000, 20000)
-    sea = box.difference(land)
-    window = shapely.box(3000, 7000, 7000, 11000)  # the mouth and the coast beside it
-    mitre = 1.0 / math.sin(math.radians(30.0) / 2)
-    out, found = cc._treat(sea, 100.0, "water", mitre, box, size_at(S), None, [], None,
-                           window=window)
-    assert any(f["kind"] == "water" and f["removed"] for f in found)
-    assert not shapely.contains_xy(out, 5000.0, np.linspace(1100, 8900, 40)).any()
-    # with no second look (the code before), the fjord reaches the window's edge and stays
-    kept, _, cut = cc._treat_in(sea, 100.0, "water", mitre, box, size_at(S), None, [], None,
-                                window=window)
-    assert shapely.contains_xy(kept, 5000.0, np.linspace(1100, 8900, 40)).all()
-    assert cut.contains(shapely.box(4980, 5000, 5020, 9000))  # where to look again

@@ -108,9 +108,6 @@ BAND_SPAN = 3
 """Each radius treats the coast whose half size lies between it and the radius this many steps
 of RADIUS_STEP above it (:func:`remove_thin_features`)."""
 
-WINDOW_REGROW = 3
-"""Times a band window is grown around the features that reach its edge (:func:`_treat`)."""
-
 REPEATS = 2
 """Times the opening and closing of a radius are redone around what the other one removed
 (and the opening once more)."""
@@ -237,33 +234,16 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
            hairline=False):
     """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed;
     ``window``: only features inside it (a polygon; None: everywhere); ``hairline``: one of
-    the HAIRLINE_RADII, where necks are not looked for (the radii above find them). Features
-    that reach the window's edge are looked for again in windows grown around them, up to
-    :data:`WINDOW_REGROW` times (else a feature longer than its band's window, its size between
-    two bands, was treated at no radius)."""
-    args = (mitre, box, size_at, tree, protected, coastlines)
-    sea, out, cut = _treat_in(sea, r, kind, *args, window=window, hairline=hairline)
-    for _ in range(WINDOW_REGROW):
-        if cut is None:
-            break
-        sea, more, cut = _treat_in(sea, r, kind, *args, window=cut, hairline=hairline)
-        out += more
-    return sea, out
-
-
-def _treat_in(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None,
-              hairline=False):
-    """:func:`_treat` in one window; also returns the boxes around the features that reach
-    its edge, grown by the margin and by their own length (None if there are none)."""
+    the HAIRLINE_RADII, where necks are not looked for (the radii above find them)."""
     if window is not None and window.is_empty:
-        return sea, [], None
+        return sea, []
     whole, whole_box = sea, box
     if window is not None:
         # the window's edge is no coast: features that reach it are left to the whole sea
         sea = _overlay(shapely.intersection, sea, window, r)
         box = _overlay(shapely.intersection, box, window, r)
         if sea.is_empty:
-            return whole, [], None
+            return whole, []
     join = {"join_style": "mitre", "mitre_limit": mitre}
     edge = _segments(shapely.boundary(sea))
     edge_tree = shapely.STRtree(edge)
@@ -282,9 +262,11 @@ def _treat_in(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, wi
     parts = _features(changed, r)
     if kind == "water" and len(necks):
         parts = _merge(parts, necks)
+    if window is not None and len(parts):
+        parts = parts[~shapely.dwithin(parts, window.boundary, NOISE * r)]
     sea, box = whole, whole_box
     if not len(parts):
-        return sea, [], None
+        return sea, []
     # smallest size on each part (its vertices and a point inside)
     rep = shapely.point_on_surface(parts)
     xy, which = shapely.get_coordinates(parts, return_index=True)
@@ -294,16 +276,6 @@ def _treat_in(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, wi
     np.minimum.at(smallest, which, size_at(xy[:, 0], xy[:, 1]))
     # a feature as wide as its own size is one a mesh resolves
     small = 2 * r <= smallest * (1 + 1e-9)
-    cut = None
-    if window is not None:
-        # the window's edge cuts these: looked for again around them (if they could go)
-        at_edge = shapely.dwithin(parts, window.boundary, NOISE * r)
-        if (at_edge & small).any():
-            b = shapely.bounds(parts[at_edge & small])
-            pad = BAND_MARGIN * r + np.maximum(b[:, 2] - b[:, 0], b[:, 3] - b[:, 1])
-            cut = shapely.union_all(shapely.box(b[:, 0] - pad, b[:, 1] - pad, b[:, 2] + pad,
-                                                b[:, 3] + pad))
-        small &= ~at_edge
     parts, rep, smallest = parts[small], rep[small], smallest[small]
     # Every point an opening or closing of radius r changes lies within mitre x r of the old
     # coast, so a part holds at most about that times its perimeter: a larger one is a buffer
@@ -329,7 +301,7 @@ def _treat_in(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, wi
         if not neck:
             accept.append(part)
     if not accept:
-        return sea, out, cut
+        return sea, out
     # The buffers simplify their input by 1% of r, so a part's edge along the old coast is up
     # to that far off it. Hence each part is first opened by NOISE * r, which takes off the
     # strips of that rounding it drags along (one ran 1.4 km along the demo's domain edge and
@@ -346,7 +318,7 @@ def _treat_in(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, wi
     # overlay leaves zero-area scraps where the part's edges ran along the sea's
     sea = shapely.MultiPolygon([p for p in shapely.get_parts(sea)
                                 if isinstance(p, shapely.Polygon) and p.area > 0])
-    return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out, cut
+    return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out
 
 
 def _necks(sea, eroded, r, edge_tree) -> np.ndarray:
