@@ -978,11 +978,12 @@ class _Writer:
 
 def cut_holes(records: np.ndarray, holes) -> np.ndarray:
     """SQ records (:func:`rasterfield.io.pos.tile_quads`'s) with the parts inside ``holes``
-    (bounds ``(xmin, ymin, xmax, ymax)``) taken out: a quadrangle that meets a hole is cut at
-    the hole edges that cross it, and the parts outside every hole are kept with the
-    quadrangle's own bilinear values at their corners: the same field, so within the same
-    tolerance (the one-process writer cuts such quadrangles into exact lattice cells
-    instead, :func:`rasterfield.io.pos.write_nested_pos`)."""
+    (bounds ``(xmin, ymin, xmax, ymax)``) taken out: the quadrangles that meet a hole are cut at
+    its edges (:func:`rasterfield.io.pos.cut_at_holes`, their own bilinear values at the
+    corners: the same field, so within the same tolerance; the one-process writer cuts such
+    quadrangles into exact lattice cells instead, :func:`rasterfield.io.pos.write_nested_pos`)."""
+    from rasterfield.io.pos import cut_at_holes
+
     if not len(holes) or not len(records):
         return records
     h = np.asarray(holes, float).reshape(-1, 4)
@@ -990,36 +991,7 @@ def cut_holes(records: np.ndarray, holes) -> np.ndarray:
     hit = np.zeros(len(records), bool)
     for hx0, hy0, hx1, hy1 in h:
         hit |= (x0 < hx1) & (x1 > hx0) & (y0 < hy1) & (y1 > hy0)
-    out = [records[~hit]]
-    for rec in records[hit]:
-        qx0, qx1, qy0, qy1 = rec[0], rec[1], rec[4], rec[6]
-        sw, se, ne, nw = rec[12:16]
-        xs = np.unique(np.concatenate([[qx0, qx1], h[:, [0, 2]].ravel()]))
-        ys = np.unique(np.concatenate([[qy0, qy1], h[:, [1, 3]].ravel()]))
-        xs, ys = xs[(xs >= qx0) & (xs <= qx1)], ys[(ys >= qy0) & (ys <= qy1)]
-        ax0, ay0 = np.meshgrid(xs[:-1], ys[:-1])
-        ax1, ay1 = np.meshgrid(xs[1:], ys[1:])
-        cx, cy = (ax0 + ax1) / 2, (ay0 + ay1) / 2
-        keep = np.ones(cx.shape, bool)
-        for hx0, hy0, hx1, hy1 in h:
-            keep &= ~((cx > hx0) & (cx < hx1) & (cy > hy0) & (cy < hy1))
-        if not keep.any():
-            continue
-        px0, px1, py0, py1 = ax0[keep], ax1[keep], ay0[keep], ay1[keep]
-
-        def value(px, py):
-            tx, ty = (px - qx0) / (qx1 - qx0), (py - qy0) / (qy1 - qy0)
-            return (sw * (1 - tx) + se * tx) * (1 - ty) + (nw * (1 - tx) + ne * tx) * ty
-
-        part = np.zeros((px0.size, 16), "<f8")
-        part[:, 0] = part[:, 3] = px0
-        part[:, 1] = part[:, 2] = px1
-        part[:, 4] = part[:, 5] = py0
-        part[:, 6] = part[:, 7] = py1
-        part[:, 12], part[:, 13] = value(px0, py0), value(px1, py0)
-        part[:, 14], part[:, 15] = value(px1, py1), value(px0, py1)
-        out.append(part)
-    return np.concatenate(out)
+    return np.concatenate([records[~hit], cut_at_holes(records[hit], h)])
 
 
 class _Windows:

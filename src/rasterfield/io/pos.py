@@ -180,7 +180,7 @@ def _quadtree(nodes, x, y, tolerance, holes=()):
 
     ``holes`` (``(xmin, ymin, xmax, ymax)`` each, CRS units) are left out: a block inside one is
     dropped, a block that meets one is split, down to the unit cells that a hole's edge runs
-    through, which are returned apart (``crossing``) for :func:`_cut_at_holes`.
+    through, which are returned apart (``crossing``) for :func:`cut_at_holes`.
 
     Returns
     -------
@@ -331,7 +331,9 @@ def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
         r0, r1, c0, c1, max_err, crossing = _quadtree(nodes, x, y, tolerance, holes)
         records = _quad_records(nodes, x, y, r0, r1, c0, c1)
         if crossing[0].size:
-            records = np.concatenate([records, _cut_at_holes(nodes, x, y, *crossing, holes)])
+            i, j = crossing
+            records = np.concatenate(
+                [records, cut_at_holes(_quad_records(nodes, x, y, i, i + 1, j, j + 1), holes)])
         parts.append(records)
         per_level.append({"cells": int(len(records)), "max_rel_error": float(max_err)})
     count = sum(len(p) for p in parts)
@@ -351,24 +353,24 @@ def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
             "tolerance": tolerance, "levels": per_level}
 
 
-def _cut_at_holes(nodes, x, y, i, j, holes):
-    """The SQ records of the unit lattice cells (north-west node ``i``, ``j``) that the edges
-    of ``holes`` run through, cut at those edges (up to 3 x 3 rectangles each), without the
-    rectangles inside a hole: the level's bilinear values at their corners, so exact (see
+def cut_at_holes(records: np.ndarray, holes) -> np.ndarray:
+    """SQ records (:func:`_quad_records`'s layout) cut at the edges of ``holes`` (bounds
+    ``(xmin, ymin, xmax, ymax)``) that run through them, without the rectangles inside a hole;
+    each rectangle gets its quadrangle's bilinear values at its corners, so the field outside
+    the holes is the same (on lattice cells, the level's own values: exact, see
     :func:`write_nested_pos`)."""
     holes = np.asarray(holes, float).reshape(-1, 4)
-    ux0, ux1, uy0, uy1 = x[j], x[j + 1], y[i + 1], y[i]
-    # cut each unit cell at the hole edges that run through it: up to 3 x 3 rectangles
-    xs = [ux0, ux1]
-    ys = [uy0, uy1]
+    qx0, qx1, qy0, qy1 = records[:, 0], records[:, 1], records[:, 4], records[:, 6]
+    sw, se, ne, nw = records[:, 12], records[:, 13], records[:, 14], records[:, 15]
+    # cut each quadrangle at the hole edges that run through it
+    xs = [qx0, qx1]
+    ys = [qy0, qy1]
     for hx0, hy0, hx1, hy1 in holes:
-        for e, lo, hi, cuts in ((hx0, ux0, ux1, xs), (hx1, ux0, ux1, xs),
-                                (hy0, uy0, uy1, ys), (hy1, uy0, uy1, ys)):
+        for e, lo, hi, cuts in ((hx0, qx0, qx1, xs), (hx1, qx0, qx1, xs),
+                                (hy0, qy0, qy1, ys), (hy1, qy0, qy1, ys)):
             cuts.append(np.where((lo < e) & (e < hi), e, lo))
     xs = np.sort(np.column_stack(xs), axis=1)
     ys = np.sort(np.column_stack(ys), axis=1)
-    n00, n01 = nodes[i + 1, j], nodes[i + 1, j + 1]  # south-west, south-east
-    n11, n10 = nodes[i, j + 1], nodes[i, j]  # north-east, north-west
     out = []
     for a in range(xs.shape[1] - 1):
         for b in range(ys.shape[1] - 1):
@@ -381,10 +383,9 @@ def _cut_at_holes(nodes, x, y, i, j, holes):
                 continue
 
             def value(px, py):
-                tx = (px - ux0) / (ux1 - ux0)
-                ty = (py - uy0) / (uy1 - uy0)
-                return ((n00 * (1 - tx) + n01 * tx) * (1 - ty)
-                        + (n10 * (1 - tx) + n11 * tx) * ty)[ok]
+                tx = (px - qx0) / (qx1 - qx0)
+                ty = (py - qy0) / (qy1 - qy0)
+                return ((sw * (1 - tx) + se * tx) * (1 - ty) + (nw * (1 - tx) + ne * tx) * ty)[ok]
 
             rec = np.zeros((int(ok.sum()), _DOUBLES_PER_SQ), dtype="<f8")
             rec[:, 0] = rec[:, 3] = sx0[ok]
@@ -453,7 +454,9 @@ def tile_quads(values, grid, box, tolerance=0.01, holes=()) -> tuple[np.ndarray,
     r0q, r1q, c0q, c1q, max_err, crossing = _quadtree(nodes, x, y, float(tolerance), holes)
     records = _quad_records(nodes, x, y, r0q, r1q, c0q, c1q)
     if crossing[0].size:
-        records = np.concatenate([records, _cut_at_holes(nodes, x, y, *crossing, holes)])
+        i, j = crossing
+        records = np.concatenate(
+            [records, cut_at_holes(_quad_records(nodes, x, y, i, i + 1, j, j + 1), holes)])
     return records, max_err
 
 
