@@ -66,26 +66,24 @@ def diagnose(folder: Path, config_path: Path | None = None) -> dict:
     """The slivers of the mesh in ``folder`` (see the module docstring)."""
     from rasterfield.config import as_config
     from rasterfield.geometry import _coast_of, sea_polygons
+    from rasterfield.grid import bilinear
     from rasterfield.io.geotiff import read_geotiff
     from rasterfield.mesh_report import sliver_sites
     from rasterfield.meshing import mesh_geometry
-    from rasterfield.nesting import composite, read_levels
+    from rasterfield.nesting import nested_size_at
 
     report = json.loads((folder / "mesh.json").read_text())
     config = as_config(config_path or (folder / "config.toml" if (folder / "config.toml").exists()
                                        else report["config"]))
     size, grid = read_geotiff(folder / "size.tif")
     built = json.loads((folder / "build.json").read_text())
-    levels = [(size, grid)] + read_levels(folder, built)
-
-    def size_at(x, y):
-        return composite(levels, x, y)
-
     t0 = time.perf_counter()
-    inputs, geometry, _ = mesh_geometry(config, folder, built, size, grid)  # as meshing did
+    mesh_size_at = nested_size_at(folder, built, size, grid)
+    inputs, geometry, _ = mesh_geometry(config, built, size, grid, mesh_size_at)  # as meshing did
     geometry_s = time.perf_counter() - t0
     coast_in = _coast_of(sea_polygons(inputs.coastlines, geometry.bounds), geometry.bounds)
     xy, triangles, coast, curve, open_ = read_msh(folder / "mesh.msh")
+    size_at = mesh_size_at or (lambda x, y: bilinear(size, grid, x, y))
     sites = sliver_sites(xy, triangles, coast, curve, open_, size_at, coast_in,
                          geometry.removed, report.get("boundary_refinement", {}).get("first", []))
     lonlat = _lonlat(grid.crs, np.array([[s["x"], s["y"]] for s in sites]).reshape(-1, 2))

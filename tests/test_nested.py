@@ -107,7 +107,7 @@ def test_the_mesher_judges_the_coast_against_the_nested_sizes_not_the_base_floor
     report = build(cfg, tmp_path / "out", plot=False)
     from rasterfield.io.geotiff import read_geotiff
     from rasterfield.grid import bilinear
-    from rasterfield.meshing import nested_size_at
+    from rasterfield.nesting import nested_size_at
 
     size, grid = read_geotiff(tmp_path / "out" / layout.SIZE_TIF)
     size_at = nested_size_at(tmp_path / "out", report, size, grid)

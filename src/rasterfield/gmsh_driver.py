@@ -108,7 +108,8 @@ class ExactSizer:
         return lc if math.isnan(size) else min(size, lc)
 
 def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, background="pos",
-             algorithm="frontal", files=None, timings=None, exact=None, proximity=None) -> Mesh:
+             algorithm="frontal", files=None, timings=None, exact=None, proximity=None,
+             size_at=None) -> Mesh:
     """Mesh a sea geometry with gmsh and write it to ``path`` (gmsh .msh 4.1, atomically).
 
     Parameters
@@ -130,6 +131,9 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
         The exact evaluator, for ``background="exact"``.
     proximity : rasterfield.config.FieldConfig, optional
         The proximity field (ramp f_min, f_max, size_min, size_max) for ``"threshold"``.
+    size_at : callable, optional
+        ``size_at(x, y)``: the size gmsh meshes with, for the sliver report (default: the
+        build's nested levels in ``files``, else the base grid).
 
     Raises
     ------
@@ -189,7 +193,7 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                             "optimised": quality_report(mesh.xy, mesh.triangles),
                             "sites": sliver_sites(
                                 mesh.xy, mesh.triangles, mesh.boundary, mesh.boundary_piece,
-                                None, _final_size(size, grid, files),
+                                None, size_at or _final_size(size, grid, files),
                                 removed=geometry.removed, balls=refinement["first"])[:20]}
         mesh.refinement = refinement
         if not len(mesh.triangles):
@@ -216,14 +220,13 @@ def _final_size(size, grid, files: Path):
     ``files``; the base grid where it holds none)."""
     import json
 
-    from rasterfield.nesting import composite, read_levels
+    from rasterfield.nesting import nested_size_at
 
     try:
-        built = json.loads((files / layout.BUILD_JSON).read_text())
-        levels = [(size, grid)] + read_levels(files, built)
+        at = nested_size_at(files, json.loads((files / layout.BUILD_JSON).read_text()), size, grid)
     except (OSError, ValueError):
-        levels = [(size, grid)]
-    return lambda x, y: composite(levels, x, y)
+        at = None
+    return at or (lambda x, y: bilinear(size, grid, x, y))
 
 
 def _add_geometry(gmsh, geometry: SeaGeometry) -> dict:

@@ -25,7 +25,6 @@ reported for each:
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,7 +35,7 @@ from rasterfield import criteria
 from rasterfield.config import Config
 from rasterfield.geometry import SeaGeometry
 from rasterfield.grid import Grid, bilinear
-from rasterfield.nesting import composite, read_levels
+from rasterfield.nesting import read_levels
 from rasterfield.timing import format_timings
 
 SECTIONS_PER_FIELD = 8
@@ -156,15 +155,16 @@ def size_conformity(xy: np.ndarray, edges: np.ndarray, size: np.ndarray, grid: G
     p5, median, p95 = np.percentile(ratio, [5, 50, 95])
     return {"median": float(median), "p5": float(p5), "p95": float(p95)}
 
-def elements_across(config: Config, inputs, folder, geometry: SeaGeometry, mesh: Mesh,
-                    edges: np.ndarray, size: np.ndarray, grid: Grid,
+def elements_across(config: Config, inputs, folder, built: dict, geometry: SeaGeometry,
+                    mesh: Mesh, edges: np.ndarray, size_at,
                     per_field: int = SECTIONS_PER_FIELD) -> list[dict]:
     """Elements across the narrowest cross-sections of every width field (strait, group).
 
     ``folder``: the build's folder, from which each field's criterion grid is read (one at a
-    time, to keep memory low); when its build nested, the sections are found on the finest
-    level at every place (:func:`rasterfield.nesting.finest_cells`) and ``design`` reads the
-    nested size field (:func:`rasterfield.nesting.composite`), as gmsh did.
+    time, to keep memory low), ``built`` its build.json; when the build nested, the sections
+    are found on the finest level at every place (:func:`rasterfield.nesting.finest_cells`).
+    ``size_at(x, y)``: the size gmsh meshed with (the nested field,
+    :func:`rasterfield.nesting.nested_size_at`, where the build nested), which ``design`` reads.
 
     Returns one dict per field: ``name``, ``criterion``, ``n``,
     ``sections`` (each with ``x``, ``y`` of its middle, ``width`` (CRS units), ``design`` =
@@ -187,14 +187,10 @@ def elements_across(config: Config, inputs, folder, geometry: SeaGeometry, mesh:
     from rasterfield.io.geotiff import read_geotiff
 
     folder = Path(folder)
-    try:
-        build = json.loads((folder / layout.BUILD_JSON).read_text())
-    except (OSError, ValueError):
-        build = {}
-    sizes = [(size, grid)] + read_levels(folder, build)
+    nested = bool(built.get("nesting", {}).get("windows"))
     for fc in fields:
         crit, cgrid = read_geotiff(folder / layout.criterion_tif(fc.name))
-        windows = read_levels(folder, build, fc.name) if len(sizes) > 1 else []
+        windows = read_levels(folder, built, fc.name) if nested else []
         sections, unmeshed = [], []
         # more candidates than kept: a section between islets the geometry dropped (too
         # small) has no shore in the mesh and is skipped, counted
@@ -216,7 +212,7 @@ def elements_across(config: Config, inputs, folder, geometry: SeaGeometry, mesh:
             layers = _layers(graph, mesh.xy, p_nodes, s_nodes, p, s)
             sections.append({
                 "x": float(mid[0]), "y": float(mid[1]), "width": width,
-                "design": width / float(composite(sizes, mid[0], mid[1])),
+                "design": width / float(size_at(mid[0], mid[1])),
                 "layers": layers,
                 **({} if layers is not None else
                    {"layers_reason": _cut_reason(mesh.xy, p_nodes, s_nodes, p, s)}),

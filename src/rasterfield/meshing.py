@@ -14,8 +14,10 @@ from rasterfield import layout
 from rasterfield.coastclean import strait_sides
 from rasterfield.config import Config, as_config
 from rasterfield.geometry import sea_geometry
+from rasterfield.grid import bilinear
 from rasterfield.gmsh_driver import ALGORITHMS, ExactSizer, mesh_sea
 from rasterfield.inputs import prepare, without
+from rasterfield.nesting import nested_size_at
 from rasterfield.pipeline import ISLANDS_DROPPED
 from rasterfield.io.geotiff import read_geotiff
 from rasterfield.mesh_report import (MeshError, elements_across, quality,
@@ -100,21 +102,6 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
     return report
 
 
-def nested_size_at(folder: Path, built: dict, size, grid):
-    """The size gmsh meshes with at points, ``size_at(x, y) -> ndarray``: with nested windows
-    in the build (``built``, its ``build.json``), the finest level at every point
-    (:func:`rasterfield.nesting.composite`, as ``size.pos`` holds it), so the geometry judges
-    features and islands against the sizes the mesh will have, not the base grid's floor;
-    None without windows (the base grid alone)."""
-    from rasterfield.nesting import composite, read_levels
-
-    levels = read_levels(folder, built)
-    if not levels:
-        return None
-    levels = [(size, grid), *levels]
-    return lambda x, y: composite(levels, x, y)
-
-
 def set_members(inputs) -> list[int]:
     """Positions of every coastline named in a set: the mesher keeps their islands whatever
     their size, as the build does (:func:`rasterfield.pipeline.settled_size_grid`)."""
@@ -124,11 +111,12 @@ def set_members(inputs) -> list[int]:
                                      *map(np.asarray, inputs.sets.values())])).tolist()
 
 
-def mesh_geometry(config, src: Path, built: dict, size, grid):
-    """The sea geometry gmsh meshes for the build in ``src`` (``built``: its build.json; its
-    base size grid): the config's coastlines without the islands the build dropped for their
-    size (the mesh and the field see one set), judged against the nested sizes, set members
-    kept. Returns ``(inputs, geometry, dropped_ids)``."""
+def mesh_geometry(config, built: dict, size, grid, mesh_size_at=None):
+    """The sea geometry gmsh meshes for a build (``built``: its build.json; its base size
+    grid): the config's coastlines without the islands the build dropped for their size (the
+    mesh and the field see one set), judged against the nested sizes ``mesh_size_at``
+    (:func:`rasterfield.nesting.nested_size_at`; None: the base grid), set members kept.
+    Returns ``(inputs, geometry, dropped_ids)``."""
     inputs = prepare(config)
     dropped = built.get("islands", {}).get("dropped_ids", [])
     if dropped:
@@ -137,7 +125,7 @@ def mesh_geometry(config, src: Path, built: dict, size, grid):
                             config.mesh.min_island_area, config.mesh.coarsen,
                             straits=strait_sides(config, inputs),
                             corner_angle=config.mesh.corner_angle or None,
-                            mesh_size_at=nested_size_at(src, built, size, grid),
+                            mesh_size_at=mesh_size_at,
                             keep=set_members(inputs))
     return inputs, geometry, dropped
 
@@ -148,7 +136,10 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
     size, grid = read_geotiff(src / layout.SIZE_TIF)
     built = json.loads((src / layout.BUILD_JSON).read_text())
     with timings.stage("geometry"):
-        inputs, geometry, dropped = mesh_geometry(config, src, built, size, grid)
+        # the nested windows are read once: for the geometry, the sliver sites, the sections
+        mesh_size_at = nested_size_at(src, built, size, grid)
+        inputs, geometry, dropped = mesh_geometry(config, built, size, grid, mesh_size_at)
+    size_at = mesh_size_at or (lambda x, y: bilinear(size, grid, x, y))
     for c in geometry.close[:5]:
         log.warning("coastlines %s and %s are %.4g apart at x=%.6g, y=%.6g, where the size is "
                     "%.4g: their 1D meshes may cross (a strait or group field there resolves it)",
@@ -160,7 +151,8 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
         with timings.stage("exact field"):
             sizer = ExactSizer(ExactField.from_inputs(inputs))
     mesh = mesh_sea(geometry, size, grid, stage / layout.MESH_MSH, background=background,
-                    algorithm=algorithm, files=src, timings=timings, exact=sizer)
+                    algorithm=algorithm, files=src, timings=timings, exact=sizer,
+                    size_at=size_at)
     with timings.stage("report"):
         edges = mesh.edges()
         report = {
@@ -173,8 +165,8 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
             "quality_gamma": quality(mesh.quality),
             "slivers": mesh.slivers,
             "size_conformity": size_conformity(mesh.xy, edges, size, grid),
-            "elements_across": elements_across(config, inputs, src, geometry, mesh, edges, size,
-                                               grid),
+            "elements_across": elements_across(config, inputs, src, built, geometry, mesh,
+                                               edges, size_at),
             "geometry": geometry.summary(),
             "islands_dropped_by_build": len(dropped),
             "boundary_refinement": mesh.refinement,

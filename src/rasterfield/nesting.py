@@ -269,6 +269,19 @@ def composite(levels: list, x, y) -> np.ndarray:
     return out
 
 
+def nested_size_at(folder, built: dict, size: np.ndarray, grid: Grid):
+    """The size gmsh meshes with at points, ``size_at(x, y) -> ndarray``: with nested windows
+    in the build in ``folder`` (``built``, its ``build.json``; ``size``, ``grid``: its base
+    level), the finest level at every point (:func:`composite`, as ``size.pos`` holds it), so
+    that the geometry judges features and islands against the sizes the mesh will have, not
+    the base grid's floor; None without windows (the base grid alone)."""
+    levels = read_levels(folder, built)
+    if not levels:
+        return None
+    levels = [(size, grid), *levels]
+    return lambda x, y: composite(levels, x, y)
+
+
 def finest_cells(levels: list) -> list:
     """For each level of ``levels`` (``(values, grid, parent)``, the base first with parent
     None, then the windows, ``parent`` an index among the windows), the bool mask of its cells
