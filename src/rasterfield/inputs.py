@@ -523,6 +523,20 @@ def resolve_set(config: Config, coast: Coastlines, s) -> np.ndarray:
     return found
 
 
+def named(sets: dict) -> np.ndarray:
+    """The positions of every coastline named in a set (sorted, once each): a field was asked
+    for them, so no island among them is dropped for its size."""
+    return np.unique(np.concatenate([np.empty(0, np.int64), *map(np.asarray, sets.values())]))
+
+
+def renumbered(sets: dict, keep: np.ndarray, n: int) -> dict:
+    """The sets' positions among the coastlines ``keep`` (positions of ``n``), those not kept
+    left out."""
+    new_pos = np.full(n, -1, np.int64)
+    new_pos[keep] = np.arange(keep.size)
+    return {name: new_pos[pos][new_pos[pos] >= 0] for name, pos in sets.items()}
+
+
 def in_reach(coast: Coastlines, sets: dict, work: Grid):
     """The coastlines that reach ``work`` (or whose land does: a polygon holding the whole grid
     has no coastline in reach but is still land), the sets renumbered to them (positions of
@@ -530,10 +544,7 @@ def in_reach(coast: Coastlines, sets: dict, work: Grid):
     box = shapely.box(*work.bounds)
     keep = np.flatnonzero(shapely.intersects(coast.lines, box)
                           | shapely.intersects(coast.land, box))
-    new_pos = np.full(len(coast), -1, np.int64)
-    new_pos[keep] = np.arange(keep.size)
-    kept = {name: new_pos[pos][new_pos[pos] >= 0] for name, pos in sets.items()}
-    return coast.subset(keep), kept, keep
+    return coast.subset(keep), renumbered(sets, keep, len(coast)), keep
 
 
 def drop_outside(coast: Coastlines, sets: dict, work: Grid, config: Config):
@@ -569,11 +580,8 @@ def without(inputs: Inputs, drop: np.ndarray, reason: str) -> Inputs:
     """
     config, coast = inputs.config, inputs.coastlines
     keep = np.setdiff1d(np.arange(len(coast)), drop)
-    new_pos = np.full(len(coast), -1, np.int64)
-    new_pos[keep] = np.arange(keep.size)
-    sets = {}
+    sets = renumbered(inputs.sets, keep, len(coast))
     for name, pos in inputs.sets.items():
-        sets[name] = new_pos[pos][new_pos[pos] >= 0]
         if not sets[name].size:
             raise ConfigError(f"{config.path}: [sets.{name}]: all of its {pos.size} "
                               f"coastline(s) would be dropped ({reason}); set [mesh] "

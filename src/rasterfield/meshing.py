@@ -16,7 +16,7 @@ from rasterfield.config import Config, as_config
 from rasterfield.geometry import sea_geometry
 from rasterfield.grid import bilinear
 from rasterfield.gmsh_driver import ALGORITHMS, ExactSizer, mesh_sea
-from rasterfield.inputs import prepare, without
+from rasterfield.inputs import named, prepare, without
 from rasterfield.nesting import nested_size_at
 from rasterfield.pipeline import ISLANDS_DROPPED
 from rasterfield.io.geotiff import read_geotiff
@@ -102,15 +102,6 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
     return report
 
 
-def set_members(inputs) -> list[int]:
-    """Positions of every coastline named in a set: the mesher keeps their islands whatever
-    their size, as the build does (:func:`rasterfield.pipeline.settled_size_grid`)."""
-    import numpy as np
-
-    return np.unique(np.concatenate([np.empty(0, np.int64),
-                                     *map(np.asarray, inputs.sets.values())])).tolist()
-
-
 def mesh_geometry(config, built: dict, size, grid, mesh_size_at=None):
     """The sea geometry gmsh meshes for a build (``built``: its build.json; its base size
     grid): the config's coastlines without the islands the build dropped for their size (the
@@ -126,7 +117,7 @@ def mesh_geometry(config, built: dict, size, grid, mesh_size_at=None):
                             straits=strait_sides(config, inputs),
                             corner_angle=config.mesh.corner_angle or None,
                             mesh_size_at=mesh_size_at,
-                            keep=set_members(inputs))
+                            keep=named(inputs.sets))
     return inputs, geometry, dropped
 
 

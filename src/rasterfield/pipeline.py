@@ -393,7 +393,7 @@ def settled_size_grid(config: Config, inputs: Inputs, timings: Timings, sink=Non
     the inputs it was computed from and a report (``dropped``: ids, ``passes``, ``settled``).
     """
     from rasterfield.geometry import too_small_islands
-    from rasterfield.inputs import without
+    from rasterfield.inputs import named, without
     from rasterfield.nesting import nests
 
     dropped, passes = [], 0
@@ -411,8 +411,7 @@ def settled_size_grid(config: Config, inputs: Inputs, timings: Timings, sink=Non
         small = too_small_islands(inputs.coastlines, size, inputs.grid, bounds,
                                   config.mesh.min_island_area)
         # coastlines named in a set are kept: a field was asked for them
-        small = np.setdiff1d(small, np.concatenate([np.empty(0, np.int64),
-                                                    *inputs.sets.values()]))
+        small = np.setdiff1d(small, named(inputs.sets))
         if not small.size or passes == ISLAND_PASSES:
             break
         dropped += [inputs.coastlines.ids[k] for k in small]

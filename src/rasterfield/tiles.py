@@ -97,8 +97,10 @@ from rasterfield.inputs import (
     grid_of,
     halo_cells,
     in_reach,
+    named,
     plan_windows,
     read_config_coastlines,
+    renumbered,
     resolve_set,
     scale_max,
 )
@@ -827,8 +829,7 @@ def _candidates(coast, sets: dict, bounds):
     from rasterfield.geometry import island_candidates
 
     cand, area = island_candidates(coast, bounds)
-    named = np.concatenate([np.empty(0, np.int64), *sets.values()])
-    keep = ~np.isin(cand, named)
+    keep = ~np.isin(cand, named(sets))
     return cand[keep], area[keep]
 
 
@@ -853,9 +854,7 @@ def _vertices(coast, cand: np.ndarray, grid: Grid, side: int):
 def _without(coast, sets: dict, drop: np.ndarray):
     """The coastlines without those at positions ``drop`` (never a set's), sets renumbered."""
     keep = np.setdiff1d(np.arange(len(coast)), drop)
-    new_pos = np.full(len(coast), -1, np.int64)
-    new_pos[keep] = np.arange(keep.size)
-    return coast.subset(keep), {name: new_pos[pos] for name, pos in sets.items()}
+    return coast.subset(keep), renumbered(sets, keep, len(coast))
 
 
 def _first_level(config: Config, grid: Grid, side: int, plan: _Plan) -> list[WindowPlan]:
