@@ -189,12 +189,15 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
             bar.update()
         mesh = _read_mesh(gmsh, curve_piece, geometry)
         if len(mesh.triangles):
+            optimised = quality_report(mesh.xy, mesh.triangles)
+            # the sites only where there are slivers (their search reads the nested levels)
             mesh.slivers = {"meshed": quality_report(meshed.xy, meshed.triangles),
-                            "optimised": quality_report(mesh.xy, mesh.triangles),
+                            "optimised": optimised,
                             "sites": sliver_sites(
                                 mesh.xy, mesh.triangles, mesh.boundary, mesh.boundary_piece,
                                 None, size_at or _final_size(size, grid, files),
-                                removed=geometry.removed, balls=refinement["first"])[:20]}
+                                removed=geometry.removed, balls=refinement["first"])[:20]
+                            if optimised["below"] else []}
         mesh.refinement = refinement
         if not len(mesh.triangles):
             raise MeshError("gmsh made no triangles: " + "; ".join(mesh.warnings[-3:]))
