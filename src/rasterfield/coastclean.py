@@ -405,20 +405,29 @@ def _is_strait(touched: set, size: float, protected) -> bool:
                and size <= STRAIT_SLACK * size_min for a, b, size_min in protected)
 
 
+def _ring_samples(parts, edge_tree, r, step):
+    """The exterior ring of every part sampled every ``step`` (its closing point left out):
+    ``(xy, which, d)``, the samples, the part of each and its distance to the sea's boundary
+    before the change (NaN where the tree holds nothing), in one query."""
+    rings = shapely.segmentize(shapely.get_exterior_ring(parts), step)
+    xy, which = shapely.get_coordinates(rings, return_index=True)
+    last = np.r_[which[1:] != which[:-1], True]
+    xy, which = xy[~last], which[~last]
+    (hit, _), d = edge_tree.query_nearest(shapely.points(xy), return_distance=True,
+                                          all_matches=False)
+    dist = np.full(len(xy), np.nan)
+    dist[hit] = d
+    return xy, which, dist
+
+
 def _old_coast(parts, edge_tree, r) -> list:
     """The boundary of every part sampled at r / 8, and which samples lie on the sea's boundary
     before the change (the old coast; the others are on the cut lines, the new coast): a list
     of ``(on_coast, xy)``, in one query."""
     if not len(parts):
         return []
-    rings = shapely.segmentize(shapely.get_exterior_ring(parts), r / 8)
-    xy, which = shapely.get_coordinates(rings, return_index=True)
-    last = np.r_[which[1:] != which[:-1], True]
-    xy, which = xy[~last], which[~last]
-    (hit, _), d = edge_tree.query_nearest(shapely.points(xy), return_distance=True,
-                                          all_matches=False)
-    on = np.zeros(len(xy), bool)
-    on[hit] = d <= NOISE * r / 2
+    xy, which, dist = _ring_samples(parts, edge_tree, r, r / 8)
+    on = dist <= NOISE * r / 2
     cut = np.cumsum(np.bincount(which, minlength=len(parts)))[:-1]
     return list(zip(np.split(on, cut), np.split(xy, cut)))
 
@@ -429,17 +438,10 @@ def _cut_runs(parts, edge_tree, r) -> np.ndarray:
     opening)."""
     if not len(parts):
         return np.zeros(0, np.int64)
-    rings = shapely.segmentize(shapely.get_exterior_ring(parts), r / 4)
-    xy, which = shapely.get_coordinates(rings, return_index=True)
-    first = np.r_[True, which[1:] != which[:-1]]
-    last = np.r_[which[1:] != which[:-1], True]
-    xy, which, first = xy[~last], which[~last], first[~last]
-    (hit, _), d = edge_tree.query_nearest(shapely.points(xy), return_distance=True,
-                                          all_matches=False)
-    cut = np.zeros(len(xy), bool)
-    cut[hit] = d > NOISE * r / 2
+    xy, which, dist = _ring_samples(parts, edge_tree, r, r / 4)
+    cut = dist > NOISE * r / 2
     # the point before each one along its ring (the last for the first)
-    start = np.flatnonzero(first)
+    start = np.flatnonzero(np.r_[True, which[1:] != which[:-1]])
     end = np.r_[start[1:], len(xy)] - 1
     prev = np.arange(len(xy)) - 1
     prev[start] = end
