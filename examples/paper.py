@@ -397,12 +397,11 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
     result = {"domain": domain.key, "n": n, "params": params, "folder": str(folder)}
     gshhs = "c" if quick else domain.gshhs
     resolution = domain.resolution * (QUICK_COARSENING if quick else 1.0)
-    text = config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0, params)
+    text, flat = (config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0,
+                              params, nest=nest) for nest in (True, False))
     if resume and not reuse:
         # a run built without nesting (see below) holds that config
-        reuse = any(_finished(folder, t, mesh) for t in (
-            text, config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0,
-                              params, nest=False)))
+        reuse = any(_finished(folder, t, mesh) for t in (text, flat))
     if not reuse:
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / "config.toml"
@@ -418,9 +417,7 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
                 if "nested window" not in str(e):
                     raise
                 nesting_off = str(e)
-                _write_atomic(path, config_text(domain, n, gshhs, resolution,
-                                                QUICK_SIZES if quick else 1.0, params,
-                                                nest=False))
+                _write_atomic(path, flat)
                 build(load_config(path), folder, plot=False)
         predicted = predicted_elements(folder)
         capped = params != "tuned" and reach_km(domain, n, params) > domain.halo_cap
