@@ -40,11 +40,8 @@ from __future__ import annotations
 import json
 import os
 import re
-import resource
 import shutil
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +50,7 @@ import shapely
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_windows import Y0, H, write_scene
-from common import machine, table
+from common import machine, table, timed_process
 
 RES = 100.0
 BEYOND = 10000.0
@@ -86,24 +83,6 @@ def land_scene(folder: Path, halve: bool) -> Path:
     return out
 
 
-def run(cmd) -> tuple[float, float, str]:
-    """Wall time (s), CPU time (user + system, s) of a whole process and its standard
-    output."""
-    t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    stdout, stderr = p.communicate()
-    seconds = time.perf_counter() - t0
-    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = usage.ru_utime + usage.ru_stime - run.children_cpu
-    run.children_cpu += cpu
-    if p.returncode:
-        raise RuntimeError(f"{cmd} failed:\n{stderr}")
-    return seconds, cpu, stdout
-
-
-run.children_cpu = 0.0
-
-
 def _stages(timings: dict) -> str:
     return ", ".join(f"{k} {v:.2f}" for k, v in timings.items())
 
@@ -115,7 +94,8 @@ def fastest(cmd, repeat: int, before=None) -> tuple[float, float, str]:
     for _ in range(repeat):
         if before is not None:
             before()
-        got = run(cmd)
+        seconds, cpu, _, stdout = timed_process(cmd)
+        got = (seconds, cpu, stdout)
         if best is None or got[0] < best[0]:
             best = got
     return best
@@ -136,8 +116,9 @@ def main():
     # untimed: fills numba's cache and the page cache for both
     warm = folder / "warm"
     shutil.rmtree(warm, ignore_errors=True)
-    run([py, "-m", "rasterfield.cli", "-q", "mesh", str(configs["base"]), "--out", str(warm)])
-    run([py, peer, str(configs["base"]), str(folder / "warm_peer.msh")])
+    timed_process([py, "-m", "rasterfield.cli", "-q", "mesh", str(configs["base"]), "--out",
+                   str(warm)])
+    timed_process([py, peer, str(configs["base"]), str(folder / "warm_peer.msh")])
     print(machine())
     print("load average before: %.2f %.2f %.2f" % os.getloadavg())
     print(f"fastest of {repeat} runs of each process")

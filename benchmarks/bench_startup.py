@@ -16,16 +16,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import subprocess
 import sys
 import tempfile
-import time
 from importlib import resources
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import machine, table  # noqa: E402
+from common import machine, table, timed_process  # noqa: E402
 
 # First call of each numba kernel, timed inside the child; printed as seconds on the last line.
 KERNELS = {
@@ -55,14 +53,8 @@ t = time.perf_counter(); pos._quadtree(v, x, x, 0.01); geotiff._halve(v, v > 1)"
 def run(args, cache: Path) -> tuple[float, float]:
     """Wall and CPU (user + system) seconds of one whole process ``python args...`` with
     ``NUMBA_CACHE_DIR=cache``. CPU time is less disturbed by other work on a shared machine."""
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, *args], check=True, env=env, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    seconds, cpu, _, _ = timed_process([sys.executable, *args], {"NUMBA_CACHE_DIR": str(cache)})
+    return seconds, cpu
 
 
 def kernel_first_call(code: str, cache: Path) -> tuple[float]:

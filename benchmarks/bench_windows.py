@@ -16,9 +16,7 @@ import argparse
 import json
 import os
 import shutil
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +24,7 @@ import pyogrio
 import shapely
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import machine, table  # noqa: E402
+from common import machine, table, timed_process  # noqa: E402
 
 X0, Y0, W, H = 400000.0, 4400000.0, 60000.0, 40000.0
 
@@ -103,16 +101,8 @@ size_max = 2000.0
 def run(cmd, env=None) -> tuple[float, int, float]:
     """Wall time (s), peak resident memory (bytes) and CPU time (user + system, s) of a whole
     process."""
-    t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, env={**os.environ, **(env or {})}, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(p.pid, 0)
-    seconds = time.perf_counter() - t0
-    p.returncode = os.waitstatus_to_exitcode(status)
-    err = p.stderr.read().decode()
-    if p.returncode:
-        raise RuntimeError(f"{cmd} failed:\n{err}")
-    return seconds, usage.ru_maxrss * 1024, usage.ru_utime + usage.ru_stime
+    seconds, cpu, peak, _ = timed_process(cmd, env)
+    return seconds, peak, cpu
 
 
 def _same_tif(a: Path, b: Path) -> bool:

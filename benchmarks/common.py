@@ -39,6 +39,28 @@ def peak_rss() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
+def timed_process(cmd, env=None) -> tuple[float, float, int, str]:
+    """Run a whole process: its wall time (s), CPU time (user + system, s), peak resident
+    memory (bytes) and standard output. The output goes through temporary files (no pipe can
+    fill and stall it) and the process's own resource usage is read as it is reaped
+    (``os.wait4``). ``env``: variables set on top of this process's. RuntimeError with its
+    standard error when it fails."""
+    import tempfile
+    import time
+
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        p = subprocess.Popen(cmd, env={**os.environ, **(env or {})}, stdout=out, stderr=err)
+        _, status, usage = os.wait4(p.pid, 0)
+        seconds = time.perf_counter() - t0
+        out.seek(0)
+        err.seek(0)
+        if os.waitstatus_to_exitcode(status):
+            raise RuntimeError(f"{cmd} failed:\n{err.read().decode()}")
+        return (seconds, usage.ru_utime + usage.ru_stime, usage.ru_maxrss * 1024,
+                out.read().decode())
+
+
 def in_child(module: str, *args) -> dict:
     """Run ``python -m <module> --child args...`` and return the JSON it prints last, so that
     each measurement has a fresh process and its own peak memory."""
