@@ -328,12 +328,7 @@ def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
         check_sizes(values, grid, "gmsh's PostView field crops sizes <= 0 (CropNegativeValues) "
                                   "and NaN or infinite sizes break the sizing")
         nodes, x, y = _padded_lattice(values, grid)
-        r0, r1, c0, c1, max_err, crossing = _quadtree(nodes, x, y, tolerance, holes)
-        records = _quad_records(nodes, x, y, r0, r1, c0, c1)
-        if crossing[0].size:
-            i, j = crossing
-            records = np.concatenate(
-                [records, cut_at_holes(_quad_records(nodes, x, y, i, i + 1, j, j + 1), holes)])
+        records, max_err = _lattice_records(nodes, x, y, tolerance, holes)
         parts.append(records)
         per_level.append({"cells": int(len(records)), "max_rel_error": float(max_err)})
     count = sum(len(p) for p in parts)
@@ -351,6 +346,19 @@ def write_nested_pos(path, levels, tolerance=0.01, name="size") -> dict:
     return {"cells": int(count), "grid_cells": int(levels[0][1].size),
             "max_rel_error": max(p["max_rel_error"] for p in per_level), "bytes": int(nbytes),
             "tolerance": tolerance, "levels": per_level}
+
+
+def _lattice_records(nodes, x, y, tolerance, holes=()) -> tuple[np.ndarray, float]:
+    """The SQ records of a lattice's quadtree (:func:`_quadtree`) without ``holes``, the unit
+    cells their edges run through cut at them (:func:`cut_at_holes`), and the largest
+    relative error."""
+    r0, r1, c0, c1, max_err, crossing = _quadtree(nodes, x, y, tolerance, holes)
+    records = _quad_records(nodes, x, y, r0, r1, c0, c1)
+    if crossing[0].size:
+        i, j = crossing
+        records = np.concatenate(
+            [records, cut_at_holes(_quad_records(nodes, x, y, i, i + 1, j, j + 1), holes)])
+    return records, max_err
 
 
 def cut_at_holes(records: np.ndarray, holes) -> np.ndarray:
@@ -451,13 +459,7 @@ def tile_quads(values, grid, box, tolerance=0.01, holes=()) -> tuple[np.ndarray,
     nodes = np.pad(values.astype(np.float64, copy=False), pad, mode="edge")
     x = np.concatenate(([xmin] if pad[1][0] else [], x, [xmax] if pad[1][1] else []))
     y = np.concatenate(([ymax] if pad[0][0] else [], y, [ymin] if pad[0][1] else []))
-    r0q, r1q, c0q, c1q, max_err, crossing = _quadtree(nodes, x, y, float(tolerance), holes)
-    records = _quad_records(nodes, x, y, r0q, r1q, c0q, c1q)
-    if crossing[0].size:
-        i, j = crossing
-        records = np.concatenate(
-            [records, cut_at_holes(_quad_records(nodes, x, y, i, i + 1, j, j + 1), holes)])
-    return records, max_err
+    return _lattice_records(nodes, x, y, float(tolerance), holes)
 
 
 class PosStream:
