@@ -7,7 +7,7 @@ import pytest
 import shapely
 
 from rasterfield.coastlines import _as_coastlines
-from rasterfield.geometry import (ISLAND_FACTOR, GeometryError, coarsen_line,
+from rasterfield.geometry import (ISLAND_FACTOR, GeometryError, coarsen_line, drop_small,
                                   sea_geometry)
 from rasterfield.grid import Grid, bilinear
 
@@ -43,7 +43,7 @@ def test_sea_is_domain_minus_land_with_the_domain_edge_as_open_boundary(grid):
         x, y = p.xy.T
         on_edge = (x == xmin) | (x == xmax) | (y == ymin) | (y == ymax)
         assert on_edge.all()
-    assert geo.islands_kept == 1
+    assert geo.islands["islands_kept"] == 1
 
 
 def test_small_islands_are_dropped_below_a_few_times_size_squared_and_counted(grid):
@@ -53,11 +53,11 @@ def test_small_islands_are_dropped_below_a_few_times_size_squared_and_counted(gr
     isles = [shapely.Point(2000 + 1500 * k, 5000).buffer(r, 32)
              for k, r in enumerate([r_small, r_big, r_small, r_big])]
     geo = sea_geometry(coasts(isles, "abcd"), flat(grid, s), grid)
-    assert (geo.islands_kept, geo.islands_dropped) == (2, 2)
+    assert (geo.islands["islands_kept"], geo.islands["islands_dropped"]) == (2, 2)
     kept = sorted(n for p in geo.pieces if p.kind == "coast" for n in p.names)
     assert kept == ["b", "d"]
     everything = sea_geometry(coasts(isles, "abcd"), flat(grid, s), grid, min_island_area=0.0)
-    assert (everything.islands_kept, everything.islands_dropped) == (4, 0)
+    assert (everything.islands["islands_kept"], everything.islands["islands_dropped"]) == (4, 0)
 
 
 def test_coarsening_keeps_points_at_least_gamma_apart_and_loses_none_by_more():
@@ -199,3 +199,38 @@ def test_open_pieces_keep_only_their_ends_and_the_domain_corners(grid):
     corners = {(xmin, ymin), (xmin, ymax), (xmax, ymin), (xmax, ymax)}
     inner = {tuple(xy) for xy in edge.xy[1:-1]}
     assert inner == corners
+
+
+def test_islands_are_judged_by_their_land_as_read_not_by_what_the_treatment_left():
+    # the sea after a (pretend) coast treatment, beside the land as read: a uniform size of
+    # 100 m, so the island threshold is 4 x 100^2 = 40,000 m^2
+    def at(x, y):
+        return np.full(np.shape(x), 100.0)
+
+    domain = shapely.box(0, 0, 10000, 10000)
+    read = {
+        # 250 x 250 m as read (62,500 m^2), shrunk to 180 x 180 (32,400: below the threshold)
+        "shrunk": (shapely.box(1000, 1000, 1250, 1250), shapely.box(1035, 1035, 1215, 1215)),
+        # 400 x 400, split by the treatment into a main piece and a 40 x 40 m fragment
+        "split": (shapely.box(3000, 3000, 3400, 3400),
+                  shapely.union(shapely.box(3000, 3000, 3400, 3340),
+                                shapely.box(3180, 3360, 3220, 3400))),
+        # a set member: 120 x 120 as read, reduced to 60 x 20 off its centre (its inside point
+        # is gone), and another member reduced to a 1 x 1 m speck
+        "member": (shapely.box(5000, 5000, 5120, 5120), shapely.box(5000, 5100, 5060, 5120)),
+        "speck": (shapely.box(7000, 7000, 7050, 7050), shapely.box(7000, 7000, 7001, 7001)),
+        # too small as read (100 x 100): dropped as before
+        "small": (shapely.box(9000, 9000, 9100, 9100), shapely.box(9000, 9000, 9100, 9100)),
+    }
+    names = list(read)
+    land = np.array([read[n][0] for n in names], dtype=object)
+    sea = shapely.difference(domain, shapely.union_all([read[n][1] for n in names]))
+    kept, counts = drop_small(sea, at, domain.bounds, None, land, [2, 3], names)
+    holes = [shapely.Polygon(h) for p in kept for h in p.interiors]
+    assert sorted(round(h.area) for h in holes) == sorted(
+        round(read[n][1].area) for n in ("shrunk", "member")) + [round(400 * 340)]
+    assert counts == {"islands_kept": 3, "islands_dropped": 1, "islands_kept_as_members": 1,
+                      "fragments_dropped": 1, "members_lost": ["speck"], "lakes_dropped": 0}
+    # without the land as read, each piece is judged by its own area
+    _, alone = drop_small(sea, at, domain.bounds)
+    assert (alone["islands_kept"], alone["islands_dropped"]) == (1, 5)

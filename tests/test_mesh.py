@@ -367,17 +367,18 @@ def test_set_member_islands_are_kept_whatever_their_size():
     # 50 x 50 m: 2,500 m^2, far below the threshold of 40,000 m^2
     coast, size, grid = _mainland_and_islet(shapely.box(-25, 1000, 25, 1050))
     dropped = sea_geometry(coast, size, grid, corner_angle=None)
-    assert (dropped.islands_kept, dropped.islands_dropped) == (0, 1)
+    assert (dropped.islands["islands_kept"], dropped.islands["islands_dropped"]) == (0, 1)
     assert not _islet_meshed(dropped)
     kept = sea_geometry(coast, size, grid, corner_angle=None, keep=[1])
-    assert (kept.islands_kept, kept.islands_dropped) == (1, 0)
+    assert (kept.islands["islands_kept"], kept.islands["islands_dropped"]) == (1, 0)
     assert kept.summary()["islands_kept_as_members"] == 1
     assert _islet_meshed(kept)
     # the islet's coast is meshed where it is: its area back from the kept ring
     hole = kept.polygons().geoms[0].interiors[0]
     assert shapely.Polygon(hole).area == pytest.approx(2500.0, rel=1e-6)
     # keeping the mainland changes nothing: it is no island
-    assert sea_geometry(coast, size, grid, corner_angle=None, keep=[0]).islands_kept == 0
+    assert sea_geometry(coast, size, grid, corner_angle=None,
+                        keep=[0]).islands["islands_kept"] == 0
 
 
 def test_thin_islands_are_judged_against_the_size_at_points_not_the_base_grid():
@@ -391,7 +392,7 @@ def test_thin_islands_are_judged_against_the_size_at_points_not_the_base_grid():
                           mesh_size_at=lambda x, y: np.full(np.shape(x), 10.0))
     assert _islet_meshed(nested)
     assert not any("islet" in f["names"] for f in nested.removed)
-    assert nested.islands_kept == 1
+    assert nested.islands["islands_kept"] == 1
 
 
 def test_a_cut_section_says_which_shore_the_mesh_lacks_there():

@@ -78,11 +78,13 @@ class SeaGeometry:
     surfaces : list of list of list of int
         For every connected part of the sea, its rings (exterior first, then the islands), each
         ring the indices into ``pieces`` of its pieces in order, end of one = start of the next.
-    islands_kept, islands_dropped, lakes_dropped : int
-        Islands (holes) kept and dropped as smaller than ``min_island_area``; separate parts of
-        the sea (lakes, enclosed bays) dropped for the same reason.
-    members_kept : int
-        Islands kept below that threshold because they hold set members' land.
+    islands : dict
+        What :func:`drop_small` kept and dropped: ``islands_kept``, ``islands_dropped`` (smaller
+        than ``min_island_area``), ``islands_kept_as_members`` (below it, kept as set members'
+        land), ``fragments_dropped`` (pieces the coast treatment split off an island, smaller
+        than the threshold), ``members_lost`` (set members' islands the treatment left too
+        small to mesh, by name), ``lakes_dropped`` (separate parts of the sea: lakes, enclosed
+        bays).
     min_island_area : float or None
         The fixed threshold from the config, or None for the default (ISLAND_FACTOR s^2).
     coarsen : float
@@ -108,9 +110,7 @@ class SeaGeometry:
     bounds: tuple[float, float, float, float]
     pieces: list[Piece]
     surfaces: list[list[list[int]]]
-    islands_kept: int = 0
-    islands_dropped: int = 0
-    lakes_dropped: int = 0
+    islands: dict = field(default_factory=dict)
     min_island_area: float | None = None
     coarsen: float = 0.5
     repaired: list[str] = field(default_factory=list)
@@ -119,7 +119,6 @@ class SeaGeometry:
     corner_angle: float | None = CORNER_ANGLE
     removed: list[dict] = field(default_factory=list)
     moved: dict = field(default_factory=dict)
-    members_kept: int = 0
 
     def ring_xy(self, ring: list[int]) -> np.ndarray:
         """Closed coordinate array of a ring (first point repeated last)."""
@@ -139,10 +138,7 @@ class SeaGeometry:
             "surfaces": len(self.surfaces),
             "coast_curves": len(coast),
             "open_curves": len(self.pieces) - len(coast),
-            "islands_kept": self.islands_kept,
-            "islands_dropped": self.islands_dropped,
-            "islands_kept_as_members": self.members_kept,
-            "lakes_dropped": self.lakes_dropped,
+            **self.islands,
             "min_island_area": self.min_island_area if self.min_island_area is not None
             else f"{ISLAND_FACTOR:g} x (smallest size on the island's coast)^2",
             "coarsen": self.coarsen,
@@ -204,8 +200,9 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         Coarsening, densifying and the coast's displacement use ``size``.
     keep : sequence of int
         Positions in ``coastlines`` of land never dropped as an island too small for the size
-        (set members: a field was asked for them); ``islands_kept_as_members`` counts those
-        kept below the threshold.
+        (set members: a field was asked for them), down to :data:`MEMBER_FLOOR` of the
+        threshold; ``islands_kept_as_members`` counts those kept below the threshold,
+        ``members_lost`` names those the treatment left below the floor.
 
     Raises
     ------
@@ -224,18 +221,20 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     if corner_angle is not None:
         sea, removed = remove_thin_features(sea_in, judge, bounds, coastlines, straits,
                                             corner_angle)
-    polys, islands_kept, islands_dropped, lakes_dropped, members_kept = drop_small(
-        sea, judge, bounds, min_island_area, _inside_points(coastlines, keep))
+    polys, islands = drop_small(sea, judge, bounds, min_island_area, land_shapes(coastlines),
+                                np.asarray(keep, np.int64),
+                                coastlines.ids if coastlines is not None else ())
     if not polys:
-        raise GeometryError(f"the mesh domain {list(bounds)} holds no sea: only {lakes_dropped} "
-                            "enclosed water bodies smaller than the minimum island area")
+        raise GeometryError(f"the mesh domain {list(bounds)} holds no sea: only "
+                            f"{islands['lakes_dropped']} enclosed water bodies smaller than the "
+                            "minimum island area")
     pieces, surfaces = split_rings(polys, bounds)
     _name_pieces(pieces, coastlines, bounds)
     repaired = coarsen_pieces(pieces, surfaces, size, grid, coarsen, corner_angle)
     added = densify_pieces(pieces, size, grid)
-    geometry = SeaGeometry(bounds, pieces, surfaces, islands_kept, islands_dropped, lakes_dropped,
-                           min_island_area, coarsen, repaired, added, corner_angle=corner_angle,
-                           removed=removed, members_kept=members_kept)
+    geometry = SeaGeometry(bounds, pieces, surfaces, min_island_area=min_island_area,
+                           coarsen=coarsen, repaired=repaired, points_added=added,
+                           corner_angle=corner_angle, removed=removed, islands=islands)
     geometry.close = close_coastlines(geometry, size, grid)
     # what the mesh leaves out on purpose (removed features, dropped islands and lakes) is
     # not the coast moving
@@ -245,21 +244,6 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         else shapely.LineString(), left_out, size_at, grid.resolution / 2,
         cut=_coast_of(sea, bounds) if removed else None)
     return geometry
-
-
-def _inside_points(coastlines, positions) -> np.ndarray:
-    """A point inside every part of the land of each of these coastlines (shapely Points; an
-    open line has none)."""
-    if coastlines is None or not len(positions):
-        return np.empty(0, dtype=object)
-    points = []
-    for k in np.asarray(positions, np.int64):
-        land = coastlines.land[k]
-        parts = (shapely.get_parts(land) if land is not None else
-                 [shapely.Polygon(p) for p in shapely.get_parts(coastlines.lines[k])
-                  if p.is_closed and len(p.coords) >= 4])
-        points += [shapely.point_on_surface(p) for p in parts if not p.is_empty]
-    return np.array(points, dtype=object)
 
 
 def _coast_of(sea, bounds) -> shapely.Geometry:
@@ -357,6 +341,17 @@ def too_small_islands(coastlines, size: np.ndarray, grid: Grid, bounds,
     return candidates[area < threshold]
 
 
+def land_shapes(coastlines) -> np.ndarray:
+    """The land of every coastline as one shapely geometry each (its polygons, or the polygons
+    of its closed lines; empty for an open line)."""
+    if coastlines is None:
+        return np.empty(0, dtype=object)
+    return np.array([land if land is not None else
+                     shapely.union_all([shapely.Polygon(p) for p in shapely.get_parts(line)
+                                        if p.is_closed and len(p.coords) >= 4])
+                     for line, land in zip(coastlines.lines, coastlines.land)], dtype=object)
+
+
 def island_candidates(coastlines, bounds) -> tuple[np.ndarray, np.ndarray]:
     """The coastlines :func:`too_small_islands` judges by their size, and their areas: land (a
     polygon or a closed line) inside the mesh domain ``bounds`` touching no other coastline's
@@ -364,10 +359,7 @@ def island_candidates(coastlines, bounds) -> tuple[np.ndarray, np.ndarray]:
     none = np.empty(0, np.int64), np.empty(0)
     if coastlines is None or not len(coastlines):
         return none
-    shapes = np.array([land if land is not None else
-                       shapely.union_all([shapely.Polygon(p) for p in shapely.get_parts(line)
-                                          if p.is_closed and len(p.coords) >= 4])
-                       for line, land in zip(coastlines.lines, coastlines.land)], dtype=object)
+    shapes = land_shapes(coastlines)
     domain = shapely.box(*bounds)
     # invalid land is left to the mesher, which names it
     inside = (~shapely.is_empty(shapes) & shapely.is_valid(shapes)
@@ -381,22 +373,34 @@ def island_candidates(coastlines, bounds) -> tuple[np.ndarray, np.ndarray]:
     return candidates, shapely.area(shapes[candidates])
 
 
-def drop_small(sea, size_at, bounds, min_island_area=None, keep=()):
-    """Drop islands (holes) and enclosed parts of the sea (lakes, bays cut off by land) smaller
-    than the island threshold; parts that reach the domain edge are open sea and always kept,
-    and so are islands holding any of the points ``keep`` (set members' land).
+MEMBER_FLOOR = 0.01
+"""A set member's island is meshed down to this fraction of the island threshold; below, the
+treatment before meshing has left a speck no triangle fits (reported as ``members_lost``)."""
 
-    ``size_at(x, y) -> ndarray``: the size field (CRS units). Returns ``(polygons,
-    islands_kept, islands_dropped, lakes_dropped, members_kept)``, the last the islands kept
-    below the threshold for holding a point of ``keep``.
+
+def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), names=()):
+    """Drop islands (holes) and enclosed parts of the sea (lakes, bays cut off by land) smaller
+    than the island threshold; parts that reach the domain edge are open sea and always kept.
+
+    An island is judged as the build judged it (:func:`too_small_islands`): by the area of its
+    land as read (``land``: :func:`land_shapes`), not by the area left after the treatment
+    before meshing, which may shrink it. A hole is the island of the land it holds the most of;
+    the other pieces the treatment split off that land are fragments, judged by their own area.
+    The islands of set members (positions ``members`` in ``land``) are kept below the threshold,
+    down to :data:`MEMBER_FLOOR` of it.
+
+    ``size_at(x, y) -> ndarray``: the size field (CRS units). Returns ``(polygons, counts)``,
+    ``counts`` as :attr:`SeaGeometry.islands` (``members_lost`` by ``names``).
     """
     polys = [p for p in shapely.get_parts(sea) if p.area > 0]
-    rings = [p.exterior for p in polys] + [h for p in polys for h in p.interiors]
+    rings = np.array([p.exterior for p in polys] + [h for p in polys for h in p.interiors],
+                     dtype=object)
     owner = np.array([k for k in range(len(polys))]
                      + [k for k, p in enumerate(polys) for _ in p.interiors], dtype=np.int64)
-    area = shapely.area(shapely.polygons(np.array(rings, dtype=object)))
+    filled = shapely.polygons(rings)
+    area = shapely.area(filled)
     if min_island_area is None:
-        xy, where = shapely.get_coordinates(np.array(rings, dtype=object), return_index=True)
+        xy, where = shapely.get_coordinates(rings, return_index=True)
         s = size_at(xy[:, 0], xy[:, 1])
         smallest = np.full(len(rings), np.inf)
         np.minimum.at(smallest, where, s)
@@ -404,16 +408,32 @@ def drop_small(sea, size_at, bounds, min_island_area=None, keep=()):
     else:
         threshold = np.full(len(rings), float(min_island_area))
     is_hole = np.arange(len(rings)) >= len(polys)
-    open_sea = ~is_hole & shapely.intersects(np.array(rings, dtype=object),
-                                             shapely.box(*bounds).exterior)
-    member = np.zeros(len(rings), bool)
-    if len(keep):
-        hole_at = np.flatnonzero(is_hole)
-        i, _ = shapely.STRtree(np.asarray(keep, dtype=object)).query(
-            shapely.polygons(np.array(rings, dtype=object)[hole_at]), predicate="contains")
-        member[hole_at[i]] = True
-    big = (area >= threshold) | open_sea
-    kept_ring = big | member
+    open_sea = ~is_hole & shapely.intersects(rings, shapely.box(*bounds).exterior)
+    judged = area.copy()  # the land as read, for the hole that is an island's main piece
+    fragment = np.zeros(len(rings), bool)
+    member_of = np.full(len(rings), -1, np.int64)
+    land = np.asarray(land, dtype=object)
+    usable = np.flatnonzero(~shapely.is_empty(land) & shapely.is_valid(land)) if len(land) \
+        else np.empty(0, np.int64)
+    hole_at = np.flatnonzero(is_hole)
+    if usable.size and hole_at.size:
+        j, h = shapely.STRtree(filled[hole_at]).query(land[usable], predicate="intersects")
+        h, j = hole_at[h], usable[j]
+        overlap = shapely.area(shapely.intersection(filled[h], land[j]))
+        # per land, its largest piece (stable: ties to the first hole)
+        order = np.lexsort((-overlap, j))
+        first = np.r_[True, j[order][1:] != j[order][:-1]]
+        main_h, main_j = h[order][first], j[order][first]
+        read = np.zeros(len(rings))
+        np.add.at(read, main_h, shapely.area(land[main_j]))
+        judged = np.maximum(area, read)
+        fragment[np.setdiff1d(h, main_h)] = True
+        is_member = np.isin(main_j, members)
+        member_of[main_h[is_member]] = main_j[is_member]
+    big = (judged >= threshold) | open_sea
+    member = member_of >= 0
+    kept_member = member & ~big & (area >= MEMBER_FLOOR * threshold)
+    kept_ring = big | kept_member
     kept = []
     for k, p in enumerate(polys):
         if not kept_ring[k]:
@@ -421,8 +441,15 @@ def drop_small(sea, size_at, bounds, min_island_area=None, keep=()):
         holes = [rings[j] for j in np.flatnonzero(is_hole & kept_ring & (owner == k))]
         kept.append(shapely.Polygon(p.exterior, holes))
     alive = is_hole & kept_ring[owner]
-    return (kept, int((alive & kept_ring).sum()), int((alive & ~kept_ring).sum()),
-            int((~is_hole & ~kept_ring).sum()), int((alive & member & ~big).sum()))
+    lost = alive & member & ~kept_ring
+    return kept, {
+        "islands_kept": int((alive & kept_ring).sum()),
+        "islands_dropped": int((alive & ~kept_ring & ~fragment & ~member).sum()),
+        "islands_kept_as_members": int((alive & kept_member).sum()),
+        "fragments_dropped": int((alive & ~kept_ring & fragment).sum()),
+        "members_lost": sorted({str(names[k]) if len(names) else int(k)
+                                for k in member_of[lost]}),
+        "lakes_dropped": int((~is_hole & ~kept_ring).sum())}
 
 
 def split_rings(polys, bounds):

@@ -418,10 +418,15 @@ def format_report(report: dict) -> str:
         f"geometry: {g['surfaces']} surface(s), {g['coast_curves']} coast curve(s), "
         f"{g['islands_kept']} island(s) kept, {g['islands_dropped']} dropped as too small "
         f"(and {report.get('islands_dropped_by_build', 0)} before the size field was final), "
-        f"{g['coast_points_kept']:,} of {g['coast_points_in']:,} coast points kept "
+        f"{g.get('fragments_dropped', 0)} fragment(s) the coast treatment split off islands "
+        f"dropped, {g['coast_points_kept']:,} of {g['coast_points_in']:,} coast points kept "
         f"(coarsen {g['coarsen']:g}), {g['coast_points_added']:,} added on segments longer "
         "than the size",
     ]
+    if g.get("members_lost"):
+        lines.append(f"set members' islands left too small to mesh by the coast treatment "
+                     f"(thinner than the local size): {', '.join(g['members_lost'][:10])}"
+                     + (" ..." if len(g["members_lost"]) > 10 else ""))
     sl = report.get("slivers") or {}
     if sl:
         m, o = sl["meshed"], sl["optimised"]
