@@ -10,8 +10,9 @@ side is land). The raster fields are the same either way.
 Timed, each as a whole process (wall clock, Python start and imports included; and its CPU
 time, user + system, the steadier reading on a shared machine), in one run:
 
-a. ``python -m rasterfield.cli -q mesh CONFIG --out FRESH_DIR`` (as it is, and with
-   ``--no-figures``): all three fields, a cold output folder (so the build runs too), numba's
+a. ``python -m rasterfield.cli -q mesh CONFIG --out FRESH_DIR`` (as it is, with
+   ``--no-figures``, and with ``--no-figures --background structured``, the fast path): all
+   three fields, a cold output folder (so the build runs too), numba's
    cache warmed by one earlier, untimed run;
 b. ``python peer_gmsh_fields.py CONFIG OUT.msh``: gmsh's Distance + MathEval + Threshold fields
    for the proximity and strait fields, on the same coastline file and domain;
@@ -127,7 +128,7 @@ def main():
         peer_s, peer_cpu, stdout = fastest([py, peer, str(cfg), str(folder / f"peer_{label}.msh")],
                                            repeat)
         peer_tri = int(stdout.split()[-1])
-        for flags in ([], ["--no-figures"]):
+        for flags in ([], ["--no-figures"], ["--no-figures", "--background", "structured"]):
             out = folder / f"rf_{label}{''.join(flags)}"
             rf_s, rf_cpu, _ = fastest([py, "-m", "rasterfield.cli", "-q", "mesh", str(cfg),
                                        "--out", str(out), *flags], repeat,

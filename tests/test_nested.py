@@ -16,7 +16,6 @@ from scipy.sparse import csgraph
 
 from rasterfield import layout
 from rasterfield.config import ConfigError, load_config
-from rasterfield.mesh_report import MeshError
 from rasterfield.meshing import run_mesh
 from rasterfield.nesting import composite, refine_boxes
 from rasterfield.pipeline import build, size_grid
@@ -185,11 +184,22 @@ def test_finest_defaults_to_a_32nd_of_the_resolution_and_equal_to_it_turns_nesti
     np.testing.assert_array_equal(on.size, off.size)  # the base level does not change
 
 
-def test_structured_background_is_refused_when_the_build_nested(tmp_path):
-    cfg = channel_config(tmp_path, 90.0, 100.0, finest=50.0)
-    with pytest.raises(MeshError, match="nested .* size.structured"):
-        run_mesh(cfg, tmp_path / "out", background="structured")
-    assert not (tmp_path / "out" / layout.MESH_MSH).exists()
+def test_the_structured_background_holds_every_level_as_the_pos_does(tmp_path):
+    # the channel a third of a base cell wide: one Structured field per level, each raised
+    # outside its window and inside its children (Box fields), their Min
+    gap, n = 100.0, 6
+    cfg = channel_config(tmp_path, gap, 3 * gap, n=n)
+    pos = run_mesh(cfg, tmp_path / "out", figures=False)
+    structured = run_mesh(cfg, tmp_path / "out", background="structured", figures=False)
+    assert structured["build_reused"] and structured["background"] == "structured"
+    built = json.loads((tmp_path / "out" / layout.BUILD_JSON).read_text())
+    assert built["nesting"]["levels"] >= 3
+    for w in built["nesting"]["windows"]:
+        assert w["structured"] in built["manifest"]
+    # n across from the finest level (the base grid alone gives fewer, test below), and no
+    # fine level leaking beyond its window (the same number of triangles as the .pos gives)
+    assert structured["elements_across"][0]["layers"]["min"] >= n
+    assert structured["triangles"] == pytest.approx(pos["triangles"], rel=0.03)
 
 
 @pytest.mark.parametrize("value, match", [

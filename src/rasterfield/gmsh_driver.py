@@ -8,7 +8,8 @@ back and writes it.
 Background fields
 -----------------
 ``pos``: ``size.pos`` (adaptive binary view) merged and used through a PostView field.
-``structured``: gmsh's Structured field on ``size.structured``. Both interpolate the size grid
+``structured``: gmsh's Structured field on ``size.structured`` (and, when the build nested, on
+every window's file, combined by Box, Max and Min fields). Both interpolate the size grid
 bilinearly between cell centres and hold it constant in the half-cell strip along the grid edge.
 ``exact``: the kd-tree reference (:class:`rasterfield.exact.ExactField`) through
 ``gmsh.model.mesh.setSizeCallback``, one Python call per query point, so it is the slow path.
@@ -284,31 +285,67 @@ def _background(gmsh, background: str, files: Path, exact) -> int | None:
         f.setAsBackgroundMesh(tag)
         return tag
     elif background == "structured":
-        _refuse_nested(files)
-        tag = f.add("Structured")
-        f.setString(tag, "FileName", str(files / layout.SIZE_STRUCTURED))
-        f.setNumber(tag, "TextFormat", 0)
-        # clamp beyond the outer nodes (the half-cell strip along the grid edge)
-        f.setNumber(tag, "SetOutsideValue", 0)
+        tag = _structured(f, files)
         f.setAsBackgroundMesh(tag)
         return tag
     gmsh.model.mesh.setSizeCallback(exact.callback)
     return None
 
-def _refuse_nested(files: Path) -> None:
-    """``size.structured`` holds the base level only: refuse it for a build that nested
-    (``nesting.levels`` in its build.json), rather than mesh the straits at the base sizes."""
+
+OUTSIDE = 1e30
+"""What a nested level's field says beyond its window, and its parent's inside it."""
+
+
+def _structured(f, files: Path) -> int:
+    """gmsh fields reading ``size.structured`` and, for a nested build, every window's
+    Structured file (build.json ``nesting.windows``): each level's field, raised to
+    :data:`OUTSIDE` outside its window and inside its children's (Box fields), and the Min of
+    them, so that each point gets the finest level holding it, bilinear in it, as ``size.pos``
+    holds them (:func:`rasterfield.nesting.composite`). Returns the field's tag."""
     import json
 
+    def structured(path: Path) -> int:
+        if not path.is_file():
+            raise MeshError(f"{path}: missing; build with size.structured among the outputs")
+        tag = f.add("Structured")
+        f.setString(tag, "FileName", str(path))
+        f.setNumber(tag, "TextFormat", 0)
+        # clamp beyond the outer nodes (the half-cell strip along the window's edge)
+        f.setNumber(tag, "SetOutsideValue", 0)
+        return tag
+
+    def box(bounds, inside: float, outside: float) -> int:
+        tag = f.add("Box")
+        for key, value in zip(("XMin", "YMin", "XMax", "YMax"), bounds):
+            f.setNumber(tag, key, value)
+        for key, value in (("ZMin", -1.0), ("ZMax", 1.0), ("VIn", inside),
+                           ("VOut", outside), ("Thickness", 0.0)):
+            f.setNumber(tag, key, value)
+        return tag
+
+    base = structured(files / layout.SIZE_STRUCTURED)
     try:
-        levels = json.loads((files / layout.BUILD_JSON).read_text())["nesting"]["levels"]
+        windows = json.loads((files / layout.BUILD_JSON).read_text())["nesting"]["windows"]
     except (OSError, ValueError, KeyError, TypeError):
-        return
-    if levels:
-        raise MeshError(f"{files / layout.BUILD_JSON}: the build nested {levels} level(s) of "
-                        "refinement windows, which size.structured (the base level only) does "
-                        "not hold; mesh with --background pos (size.pos holds every level), or "
-                        "set [grid] finest = resolution to build without nesting")
+        windows = []
+    if not windows:
+        return base
+    levels = [[base]] + [[structured(files / w["structured"]),
+                          box(w["bounds"], 0.0, OUTSIDE)] for w in windows]
+    for w in windows:  # the parent is raised inside the window
+        levels[0 if w["parent"] is None else w["parent"] + 1].append(
+            box(w["bounds"], OUTSIDE, 0.0))
+    least = []
+    for fields in levels:
+        if len(fields) == 1:
+            least.append(fields[0])
+            continue
+        tag = f.add("Max")
+        f.setNumbers(tag, "FieldsList", fields)
+        least.append(tag)
+    tag = f.add("Min")
+    f.setNumbers(tag, "FieldsList", least)
+    return tag
 
 
 def _threshold(gmsh, curve_piece: dict, geometry: SeaGeometry, fc) -> int:

@@ -60,6 +60,12 @@ def window_tif(level: int, index: int) -> str:
     return f"{WINDOWS_DIR}/level{level}_{index}.tif"
 
 
+def window_structured(level: int, index: int) -> str:
+    """A nested refinement window's size grid as a gmsh Structured-field file (with
+    ``size.structured``: the fast path, :func:`rasterfield.gmsh_driver.mesh_sea`)."""
+    return f"{WINDOWS_DIR}/level{level}_{index}.structured"
+
+
 def window_criterion_tif(level: int, index: int, name: str) -> str:
     """A width field's criterion in a nested refinement window."""
     return f"{WINDOWS_DIR}/level{level}_{index}/{name}.tif"

@@ -311,6 +311,7 @@ def report(windows: list[Window], finest: float) -> dict:
                          "parent": w.parent, "work_cells": w.work_cells,
                          "size_min": float(w.size.min()),
                          "size": layout.window_tif(w.level, k),
+                         "structured": layout.window_structured(w.level, k),
                          "criteria": {name: layout.window_criterion_tif(w.level, k, name)
                                       for name in w.criteria}}
                         for k, w in enumerate(windows)]}

@@ -478,6 +478,9 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
             with timings.stage("write nested windows"):
                 write_geotiff(folder / window_files[-1], w.size, w.grid,
                               f"size (level {w.level})")
+                if layout.SIZE_STRUCTURED in outputs:
+                    window_files.append(layout.window_structured(w.level, k))
+                    write_structured(folder / window_files[-1], w.size, w.grid)
                 for name, crit in w.criteria.items():
                     window_files.append(layout.window_criterion_tif(w.level, k, name))
                     write_geotiff(folder / window_files[-1], crit, w.grid,

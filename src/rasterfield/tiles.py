@@ -1014,6 +1014,11 @@ class _Windows:
                 files["size"] = f"{layout.WINDOWS_DIR}/tile-{key[0]}-{key[1]}.tif"
                 write_geotiff(self.folder / files["size"], w["size"], w["grid"],
                               f"size (level {w['level']})")
+                if layout.SIZE_STRUCTURED in self.outputs:
+                    from rasterfield.io.structured import write_structured
+
+                    files["structured"] = f"{layout.WINDOWS_DIR}/tile-{key[0]}-{key[1]}.structured"
+                    write_structured(self.folder / files["structured"], w["size"], w["grid"])
                 for name, crit in w["criteria"].items():
                     files[name] = f"{layout.WINDOWS_DIR}/tile-{key[0]}-{key[1]}/{name}.tif"
                     write_geotiff(self.folder / files[name], crit, w["grid"],
@@ -1039,9 +1044,10 @@ class _Windows:
                 ordered.append(w)
         files, listed = [], []
         for k, w in enumerate(ordered):
-            names = {"size": layout.window_tif(w["level"], k)}
+            names = {"size": layout.window_tif(w["level"], k),
+                     "structured": layout.window_structured(w["level"], k)}
             names.update({name: layout.window_criterion_tif(w["level"], k, name)
-                          for name in w["files"] if name != "size"})
+                          for name in w["files"] if name not in names})
             for name, tmp in w["files"].items():
                 (self.folder / names[name]).parent.mkdir(parents=True, exist_ok=True)
                 os.replace(self.folder / tmp, self.folder / names[name])
@@ -1054,8 +1060,9 @@ class _Windows:
                            "resolution": g.resolution, "shape": list(g.shape),
                            "parent": None if w["parent"] is None else index[w["parent"]],
                            "work_cells": w["work_cells"], "size_min": w["size_min"],
-                           "size": names["size"],
-                           "criteria": {n: f for n, f in names.items() if n != "size"}})
+                           "size": names["size"], "structured": names["structured"],
+                           "criteria": {n: f for n, f in names.items()
+                                        if n not in ("size", "structured")}})
         report = nesting.report([], finest)
         report["windows"] = listed
         report["levels"] = max((w["level"] for w in ordered), default=0)
