@@ -307,3 +307,24 @@ def test_a_part_larger_than_an_opening_can_remove_is_refused_as_a_buffer_error(m
     refused = [f for f in found if f["kind"] == "buffer_error"]
     assert refused and not any(f["removed"] for f in refused)
     assert max(f["area"] for f in refused) == pytest.approx(4000 * 10000, rel=1e-6)
+
+
+def test_a_feature_reaching_past_its_band_window_is_treated_whole_in_a_grown_window():
+    import math
+
+    import rasterfield.coastclean as cc
+
+    # water 40 m wide and 4 km long into the land, under a size of 400 m; the window holds
+    # its mouth and 2 km of it (as a band's window held part of a wedge of GSHHS l, Arctic)
+    land = shapely.box(-1000, -1000, 11000, 5000).difference(shapely.box(4980, 1000, 5020, 5001))
+    sea = sea_of(land)
+    window = shapely.box(3000, 3000, 7000, 7000)
+    args = (1 / math.sin(math.radians(cc.CORNER_ANGLE) / 2), shapely.box(*DOMAIN),
+            size_at(400.0), None, [], None)
+    left, found = cc._treat(sea, 150.0, "water", *args, window=window, regrow=0)
+    assert left.area == pytest.approx(sea.area) and not found  # cut by the window: left
+    gone, found = cc._treat(sea, 150.0, "water", *args, window=window)
+    inlet = 40 * 4000
+    assert sea.area - gone.area == pytest.approx(inlet, rel=0.02)
+    assert [f["kind"] for f in found if f["removed"]] == ["water"]
+    assert shapely.box(4980, 1000, 5020, 5000).intersection(gone).area < 0.01 * inlet

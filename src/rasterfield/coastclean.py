@@ -112,6 +112,10 @@ REPEATS = 2
 """Times the opening and closing of a radius are redone around what the other one removed
 (and the opening once more)."""
 
+REGROW = 3
+"""Times a treatment in a window is done again around the features that reach its edge
+(:func:`_treat`)."""
+
 HAIRLINE_RADII = (0.01, 0.1)
 """Radii below the first (half the smallest size on the coast), as fractions of it. A feature
 thinner than 2 NOISE times a radius is taken for rounding at that radius, so without them a
@@ -231,10 +235,17 @@ def _around(features, r):
 
 
 def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None,
-           hairline=False):
+           hairline=False, regrow=REGROW):
     """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed;
     ``window``: only features inside it (a polygon; None: everywhere); ``hairline``: one of
-    the HAIRLINE_RADII, where necks are not looked for (the radii above find them)."""
+    the HAIRLINE_RADII, where necks are not looked for (the radii above find them).
+
+    A feature that reaches the window's edge may run on beyond it (a water wedge 0-53 m wide
+    and 8 km long of GSHHS l, lon -87.5, lat 76.6, sized between two radius bands, was in
+    neither band's window whole, and left 135 slivers): where such a part could go at this
+    radius (the size on what the window holds of it is at least 2 r), the treatment is done
+    again in boxes around it, grown by BAND_MARGIN r and twice its extent, up to ``regrow``
+    times."""
     if window is not None and window.is_empty:
         return sea, []
     whole, whole_box = sea, box
@@ -262,8 +273,6 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
     parts = _features(changed, r)
     if kind == "water" and len(necks):
         parts = _merge(parts, necks)
-    if window is not None and len(parts):
-        parts = parts[~shapely.dwithin(parts, window.boundary, NOISE * r)]
     sea, box = whole, whole_box
     if not len(parts):
         return sea, []
@@ -276,6 +285,12 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
     np.minimum.at(smallest, which, size_at(xy[:, 0], xy[:, 1]))
     # a feature as wide as its own size is one a mesh resolves
     small = 2 * r <= smallest * (1 + 1e-9)
+    again = None
+    if window is not None:
+        cut = shapely.dwithin(parts, window.boundary, NOISE * r)
+        if regrow and (cut & small).any():
+            again = _grown(parts[cut & small], r)
+        small &= ~cut
     parts, rep, smallest = parts[small], rep[small], smallest[small]
     # Every point an opening or closing of radius r changes lies within mitre x r of the old
     # coast, so a part holds at most about that times its perimeter: a larger one is a buffer
@@ -286,6 +301,28 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
             "size": float(s), "radius": r, "removed": False, "names": []}
            for part, p, s in zip(parts[bogus], rep[bogus], smallest[bogus])]
     parts, rep, smallest = parts[~bogus], rep[~bogus], smallest[~bogus]
+    sea, out = _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, coastlines,
+                      edge_tree, out)
+    if again is not None:
+        sea, more = _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines,
+                           window=again, hairline=hairline, regrow=regrow - 1)
+        out += more
+    return sea, out
+
+
+def _grown(parts, r):
+    """Boxes around ``parts``, grown by BAND_MARGIN r and twice the larger side of their
+    bounds, as one polygon."""
+    lo, hi = shapely.bounds(parts)[:, :2], shapely.bounds(parts)[:, 2:]
+    d = BAND_MARGIN * r + 2 * (hi - lo).max(axis=1, keepdims=True)
+    lo, hi = lo - d, hi + d
+    return shapely.union_all(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+
+
+def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, coastlines, edge_tree,
+           out):
+    """Remove the parts that are features (not a strait's water, not a neck of land) from the
+    sea; returns the sea and ``out`` with a record of each."""
     accept = []
     for part, p, s, (on_coast, ring_xy), touched in zip(
             parts, rep, smallest, _old_coast(parts, edge_tree, r), _touched(parts, tree, r)):
