@@ -125,7 +125,8 @@ def main(argv=None) -> int:
                   f"{s['size']:.4g} edges/s {s['edges_over_size'][0]:.2f}-"
                   f"{s['edges_over_size'][1]:.2f} nodes c{s['coast_nodes']}o{s['open_nodes']} "
                   f"sea {_fmt(s['sea_angle_deg'], '.0f')} deg across {_fmt(s['across'])} "
-                  f"ratio {s['size_ratio']:.2f} off {_fmt(s['coast_off'])} "
+                  f"ratio {s['size_ratio']:.2f} step {s['size_step']:.1f} "
+                  f"off {_fmt(s['coast_off'])} "
                   + (f"removed {r['kind']} at {r['distance']:.1f} " if r else "")
                   + f"-> {s['cause']}")
     if args.json:

@@ -293,6 +293,29 @@ def test_sliver_sites_locate_a_flat_triangle_where_the_coast_meets_the_domain_ed
     assert site["cause"] == "coast meets the domain edge"
 
 
+def test_sliver_sites_name_a_step_of_the_size_field_near_an_interior_sliver():
+    from rasterfield.mesh_report import sliver_sites
+
+    # an interior flat triangle (no coast, no open edge of its own) in a field of 1 that steps
+    # to 100 one edge length east of it, as at a strait field's cut-off without gradation
+    xy = np.array([(-3, -3), (3, -3), (3, 3), (-3, 3), (-1, 0), (1, 0), (0, 0.05)], float)
+    triangles = np.array([(4, 5, 6), (0, 1, 5), (0, 5, 4), (1, 2, 5), (5, 2, 6), (2, 3, 6),
+                          (6, 3, 4), (3, 0, 4)])
+    edges = np.array([(0, 1), (1, 2), (2, 3), (3, 0)])
+
+    def stepped(x, y):
+        return np.where(np.asarray(x) < 2.5, 1.0, 100.0)
+
+    site = sliver_sites(xy, triangles, edges, np.zeros(4, np.int64), np.empty((0, 2), int),
+                        stepped)[0]  # the flattest first
+    assert (site["x"], site["y"]) == pytest.approx((0.0, 0.05 / 3))
+    assert site["coast_nodes"] == 0 and site["size_ratio"] == 1.0
+    assert site["size_step"] == pytest.approx(100.0) and site["cause"] == "size jump"
+    flat = sliver_sites(xy, triangles, edges, np.zeros(4, np.int64), np.empty((0, 2), int),
+                        size_at(1.0))[0]
+    assert flat["size_step"] == 1.0 and flat["cause"] == "interior"
+
+
 def test_a_part_larger_than_an_opening_can_remove_is_refused_as_a_buffer_error(monkeypatch):
     import rasterfield.coastclean as cc
 

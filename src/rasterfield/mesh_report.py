@@ -514,7 +514,8 @@ def sliver_sites(xy: np.ndarray, triangles: np.ndarray, coast_edges: np.ndarray,
         sea at its boundary nodes: the sum of the triangle angles there), ``across`` (distance
         from the centroid to the nearest coast edge that is not the triangle's own stretch of
         coast, over the size: below 1 the triangle fills a gap narrower than the size),
-        ``size_ratio`` (largest over smallest size at its nodes), ``in_ball``, ``coast_off``
+        ``size_ratio`` (largest over smallest size at its nodes), ``size_step`` (the same over
+        its nodes and 8 points two longest edges from its centroid), ``in_ball``, ``coast_off``
         (largest distance of its coast nodes from the coast as read, over the size),
         ``nearest_removed`` (kind and distance over the size) and ``cause``, a first guess
         from these numbers.
@@ -550,6 +551,9 @@ def sliver_sites(xy: np.ndarray, triangles: np.ndarray, coast_edges: np.ndarray,
         s = float(size_at(np.array([c[0]]), np.array([c[1]]))[0])
         s_nodes = size_at(p[:, 0], p[:, 1])
         lengths = np.hypot(*(p[[1, 2, 0]] - p).T)
+        # the size around it, two longest edges off in 8 directions: a step in the field
+        around = c + 2 * lengths.max() * _COMPASS
+        s_around = np.concatenate([s_nodes, size_at(around[:, 0], around[:, 1])])
         boundary = t[on_coast[t] | on_open[t]]
         site = {
             "x": float(c[0]), "y": float(c[1]), "gamma": float(gamma[k]),
@@ -560,6 +564,7 @@ def sliver_sites(xy: np.ndarray, triangles: np.ndarray, coast_edges: np.ndarray,
             "sea_angle_deg": float(sea_angle[boundary].min()) if len(boundary) else None,
             "across": _across(c, t, tree, coast_edges, coast_curve, arc, s, xy),
             "size_ratio": float(s_nodes.max() / s_nodes.min()),
+            "size_step": float(s_around.max() / s_around.min()),
             "in_ball": any(np.hypot(c[0] - b["x"], c[1] - b["y"]) <= 2 * b["radius"]
                            for b in balls),
             "coast_off": None, "nearest_removed": None,
@@ -576,6 +581,13 @@ def sliver_sites(xy: np.ndarray, triangles: np.ndarray, coast_edges: np.ndarray,
         site["cause"] = _sliver_cause(site)
         out.append(site)
     return out
+
+
+_COMPASS = np.column_stack([np.cos(np.arange(8) * np.pi / 4), np.sin(np.arange(8) * np.pi / 4)])
+
+SIZE_STEP = 3.0
+"""A sliver whose size field changes more than this factor within two longest edges of it sits at
+a step of the field (a cut-off without ``[size] gradation``), which no mesher grades."""
 
 
 def _outer_edges(triangles, coast_edges) -> np.ndarray:
@@ -646,7 +658,7 @@ def _sliver_cause(site: dict) -> str:
         return "gap narrower than the size"
     if site["in_ball"]:
         return "1D refinement ball"
-    if site["size_ratio"] > 2:
+    if site["size_ratio"] > 2 or site.get("size_step", 0) > SIZE_STEP:
         return "size jump"
     if site["open_nodes"]:
         return "domain edge"
