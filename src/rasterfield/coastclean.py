@@ -503,8 +503,11 @@ def _extent(xy, on_coast, rep) -> float:
     old = xy[on_coast]
     if not len(old):
         return 0.0
+    from scipy.spatial import cKDTree
+
     new = xy[~on_coast] if (~on_coast).any() else shapely.get_coordinates(rep)
-    return float(np.sqrt(((old[:, None, :] - new[None, :, :]) ** 2).sum(-1)).min(axis=1).max())
+    # (a kd-tree, not the n x m distances: a part 258 km long at r / 8 has thousands a side)
+    return float(cKDTree(new).query(old)[0].max())
 
 
 def strait_sides(config, inputs) -> list[tuple[np.ndarray, np.ndarray, float]]:
