@@ -1203,12 +1203,19 @@ def caveats(tuned: dict) -> list[str]:
         ms = [r["mesh"] for r in runs.values()]
         gmin = [m["quality_gamma"]["min"] for m in ms]
         dropped = [m["geometry"]["islands_dropped"] for m in ms]
+        fragments = [m["geometry"].get("fragments_dropped", 0) for m in ms]
+        lost = sorted({k for m in ms for k in m["geometry"].get("members_lost", [])})
         floors = {r["build"]["floor"] for r in runs.values()}
         out.append(f"- {DOMAINS[key].title}: minimum gamma {min(gmin):.3f}-{max(gmin):.3f} "
                    f"(mean {min(m['quality_gamma']['mean'] for m in ms):.3f}-"
                    f"{max(m['quality_gamma']['mean'] for m in ms):.3f}); "
                    f"{min(dropped)}-{max(dropped)} islands dropped by the mesher for their size "
-                   "while the size field was computed with them; size floor "
+                   "while the size field was computed with them, "
+                   f"{min(fragments)}-{max(fragments)} fragments the coast treatment split off "
+                   "islands dropped"
+                   + (f", set members' islands the treatment left too small to mesh: "
+                      f"{', '.join(lost)}" if lost else "")
+                   + "; size floor "
                    + ", ".join(f"{f:g} m" for f in sorted(floors))
                    + " (a tenth of a cell), where w / N stops following the width.")
     return out + [""]
