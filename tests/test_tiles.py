@@ -436,11 +436,15 @@ def test_nested_tiled_build_equals_the_one_process_build_windows_across_seams_in
     tiled = rf.build(cfg, tmp_path / "tiled", tiles=side, client=client, plot=False)
     # every GeoTIFF, the nested windows' included (same names: same order), bit for bit
     assert_same_build(one, tiled, tmp_path / "one", tmp_path / "tiled")
-    keys = ("level", "bounds", "resolution", "shape", "parent", "size", "criteria", "size_min")
+    keys = ("level", "bounds", "resolution", "shape", "parent", "size", "structured",
+            "criteria", "size_min")
     assert [{k: w[k] for k in keys} for w in tiled["nesting"]["windows"]] == \
         [{k: w[k] for k in keys} for w in one["nesting"]["windows"]]
     # not vacuous: two levels, and a window across a seam
     windows = one["nesting"]["windows"]
+    for w in windows:  # the Structured fast path's files too
+        assert (tmp_path / "one" / w["structured"]).read_bytes() == \
+            (tmp_path / "tiled" / w["structured"]).read_bytes()
     assert {w["level"] for w in windows} == {1, 2}
     seams = np.arange(side, 64, side) * 100.0
     assert any(((w["bounds"][0] < seams) & (seams < w["bounds"][2])).any() for w in windows)
