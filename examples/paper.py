@@ -163,6 +163,13 @@ PARAMS = ("tuned", "printed-deg", "printed-km")
 """The parameter sets: our ramps, and the paper's Table 1 read as degrees of arc or as km."""
 
 VARIANTS = ("printed-deg-n", "printed-km-n")
+
+PRINTED_GRADATION = 1.0
+"""``[size] gradation`` of the Table 1 runs: as printed, the width fields' cut-offs step the size
+by up to 1000x within a cell (a size_max of 5,560 km against a few km in the straits), steps no
+mesher can follow (printed-deg Arctic N = 20 without it: 299 triangles below gamma 0.3); slope
+1, the mildest limit a mesh can follow, changes the field near those steps only (there: none
+below 0.3, 797,311 triangles against 891,808)."""
 """Table 1 read as degrees or km with the f1 ramp's size_max set to its f_max, so that
 delta1 = w / N (N elements across, as Eq. 13 intends, instead of the 5 N the printed ramp gives):
 what would reproduce Table 2 if the printed ramp is not what was run."""
@@ -308,6 +315,11 @@ def config_text(domain: Domain, n: int, gshhs: str | None = None,
         lines += [f"# the cut-off reaches {reach_km(domain, n, params):,.0f} km: halo capped "
                   f"(distances below {domain.halo_cap:g} km stay exact)",
                   f"halo = {_km(domain.halo_cap)}"]
+    if params != "tuned":
+        lines += ["", "[size]",
+                  "# the cut-offs step the size by up to 1000x within a cell: limited to slope 1,",
+                  "# the mildest limit a mesh can follow (examples/RESULTS.md)",
+                  f"gradation = {PRINTED_GRADATION!r}"]
     lines += [
         "",
         "[coastlines]",
@@ -1058,7 +1070,11 @@ def table1_section(all_runs: dict) -> list[str]:
     out = ["## Table 1 as printed, and its two readings", "",
            "The paper gives no unit. *Degrees*: degrees of arc, 1 deg = "
            f"{KM_PER_DEGREE:.4f} km on the sphere of the stereographic grids (pi R / 180, "
-           "R = 6371 km); *km*: as printed. The configs hold these in metres.", "",
+           "R = 6371 km); *km*: as printed. The configs hold these in metres. Both runs "
+           f"limit the size's slope to {PRINTED_GRADATION:g} (`[size] gradation`): as printed, "
+           "the width fields' cut-offs step the size by up to 1000x within a cell, which no "
+           "mesher follows without slivers; the limit changes the field near those steps "
+           "only.", "",
            "| domain | criterion | as printed | read as degrees (km) | read as km |",
            "|---|---|---|---|---|"]
     for key in keys:
@@ -1203,7 +1219,8 @@ def caveats(tuned: dict) -> list[str]:
         ms = [r["mesh"] for r in runs.values()]
         gmin = [m["quality_gamma"]["min"] for m in ms]
         dropped = [m["geometry"]["islands_dropped"] for m in ms]
-        fragments = [m["geometry"].get("fragments_dropped", 0) for m in ms]
+        fragments = [m["geometry"].get("fragments_dropped", 0)
+                     + m["geometry"].get("islands_lost", 0) for m in ms]
         lost = sorted({k for m in ms for k in m["geometry"].get("members_lost", [])})
         floors = {r["build"]["floor"] for r in runs.values()}
         out.append(f"- {DOMAINS[key].title}: minimum gamma {min(gmin):.3f}-{max(gmin):.3f} "
@@ -1212,7 +1229,7 @@ def caveats(tuned: dict) -> list[str]:
                    f"{min(dropped)}-{max(dropped)} islands dropped by the mesher for their size "
                    "while the size field was computed with them, "
                    f"{min(fragments)}-{max(fragments)} fragments the coast treatment split off "
-                   "islands dropped"
+                   "islands, or islands it peeled to specks, dropped"
                    + (f", set members' islands the treatment left too small to mesh: "
                       f"{', '.join(lost)}" if lost else "")
                    + "; size floor "

@@ -215,10 +215,13 @@ def test_islands_are_judged_by_their_land_as_read_not_by_what_the_treatment_left
         "split": (shapely.box(3000, 3000, 3400, 3400),
                   shapely.union(shapely.box(3000, 3000, 3400, 3340),
                                 shapely.box(3180, 3360, 3220, 3400))),
-        # a set member: 120 x 120 as read, reduced to 60 x 20 off its centre (its inside point
-        # is gone), and another member reduced to a 1 x 1 m speck
-        "member": (shapely.box(5000, 5000, 5120, 5120), shapely.box(5000, 5100, 5060, 5120)),
+        # a set member: 120 x 120 as read, reduced to 120 x 40 off its centre (its inside
+        # point is gone: 4,800 m^2, 12% of the threshold), and another member reduced to a
+        # 1 x 1 m speck
+        "member": (shapely.box(5000, 5000, 5120, 5120), shapely.box(5000, 5080, 5120, 5120)),
         "speck": (shapely.box(7000, 7000, 7050, 7050), shapely.box(7000, 7000, 7001, 7001)),
+        # large enough as read (300 x 300), peeled to 60 x 60 (3,600 m^2: 9% of the threshold)
+        "peeled": (shapely.box(8000, 1000, 8300, 1300), shapely.box(8000, 1000, 8060, 1060)),
         # too small as read (100 x 100): dropped as before
         "small": (shapely.box(9000, 9000, 9100, 9100), shapely.box(9000, 9000, 9100, 9100)),
     }
@@ -226,11 +229,13 @@ def test_islands_are_judged_by_their_land_as_read_not_by_what_the_treatment_left
     land = np.array([read[n][0] for n in names], dtype=object)
     sea = shapely.difference(domain, shapely.union_all([read[n][1] for n in names]))
     kept, counts = drop_small(sea, at, domain.bounds, None, land, [2, 3], names)
+    assert names[2:4] == ["member", "speck"]
     holes = [shapely.Polygon(h) for p in kept for h in p.interiors]
     assert sorted(round(h.area) for h in holes) == sorted(
         round(read[n][1].area) for n in ("shrunk", "member")) + [round(400 * 340)]
     assert counts == {"islands_kept": 3, "islands_dropped": 1, "islands_kept_as_members": 1,
-                      "fragments_dropped": 1, "members_lost": ["speck"], "lakes_dropped": 0}
+                      "islands_lost": 2, "fragments_dropped": 1, "members_lost": ["speck"],
+                      "lakes_dropped": 0}
     # without the land as read, each piece is judged by its own area
     _, alone = drop_small(sea, at, domain.bounds)
-    assert (alone["islands_kept"], alone["islands_dropped"]) == (1, 5)
+    assert (alone["islands_kept"], alone["islands_dropped"]) == (1, 6)

@@ -82,8 +82,9 @@ class SeaGeometry:
         What :func:`drop_small` kept and dropped: ``islands_kept``, ``islands_dropped`` (smaller
         than ``min_island_area``), ``islands_kept_as_members`` (below it, kept as set members'
         land), ``fragments_dropped`` (pieces the coast treatment split off an island, smaller
-        than the threshold), ``members_lost`` (set members' islands the treatment left too
-        small to mesh, by name), ``lakes_dropped`` (separate parts of the sea: lakes, enclosed
+        than the threshold), ``islands_lost`` (islands large enough as read that the
+        treatment left below :data:`PIECE_FLOOR` of it), ``members_lost`` (the set members'
+        among them, by name), ``lakes_dropped`` (separate parts of the sea: lakes, enclosed
         bays).
     min_island_area : float or None
         The fixed threshold from the config, or None for the default (ISLAND_FACTOR s^2).
@@ -200,8 +201,8 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         Coarsening, densifying and the coast's displacement use ``size``.
     keep : sequence of int
         Positions in ``coastlines`` of land never dropped as an island too small for the size
-        (set members: a field was asked for them), down to :data:`MEMBER_FLOOR` of the
-        threshold; ``islands_kept_as_members`` counts those kept below the threshold,
+        (set members: a field was asked for them), unless the treatment left less than
+        :data:`PIECE_FLOOR` of them; ``islands_kept_as_members`` counts those kept below the threshold,
         ``members_lost`` names those the treatment left below the floor.
 
     Raises
@@ -373,9 +374,13 @@ def island_candidates(coastlines, bounds) -> tuple[np.ndarray, np.ndarray]:
     return candidates, shapely.area(shapes[candidates])
 
 
-MEMBER_FLOOR = 0.01
-"""A set member's island is meshed down to this fraction of the island threshold; below, the
-treatment before meshing has left a speck no triangle fits (reported as ``members_lost``)."""
+PIECE_FLOOR = 0.1
+"""An island is meshed only if the treatment before meshing left it at least this fraction of
+the island threshold (about 0.6 s across), or of its area as read where that is smaller (a set
+member's): below, it peeled the island, thinner than the local size, down to a speck no
+triangle fits (one of GSHHS l, kept for its area as read, left 14
+slivers on the Arctic of Table 1 as printed). Reported as ``islands_lost`` (set members by name
+in ``members_lost``)."""
 
 
 def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), names=()):
@@ -384,10 +389,11 @@ def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), 
 
     An island is judged as the build judged it (:func:`too_small_islands`): by the area of its
     land as read (``land``: :func:`land_shapes`), not by the area left after the treatment
-    before meshing, which may shrink it. A hole is the island of the land it holds the most of;
-    the other pieces the treatment split off that land are fragments, judged by their own area.
-    The islands of set members (positions ``members`` in ``land``) are kept below the threshold,
-    down to :data:`MEMBER_FLOOR` of it.
+    before meshing, which may shrink it, as long as that is at least :data:`PIECE_FLOOR` of the
+    threshold. A hole is the island of the land it holds the most of; the other pieces the
+    treatment split off that land are fragments, judged by their own area. The islands of set
+    members (positions ``members`` in ``land``) are kept below the threshold, unless the
+    treatment left less than :data:`PIECE_FLOOR` of their land.
 
     ``size_at(x, y) -> ndarray``: the size field (CRS units). Returns ``(polygons, counts)``,
     ``counts`` as :attr:`SeaGeometry.islands` (``members_lost`` by ``names``).
@@ -430,10 +436,14 @@ def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), 
         fragment[np.setdiff1d(h, main_h)] = True
         is_member = np.isin(main_j, members)
         member_of[main_h[is_member]] = main_j[is_member]
-    big = (judged >= threshold) | open_sea
     member = member_of >= 0
-    kept_member = member & ~big & (area >= MEMBER_FLOOR * threshold)
+    # not peeled down to a speck (an island smaller than the threshold as read, kept as a set
+    # member, against its own area)
+    whole = area >= PIECE_FLOOR * np.minimum(threshold, judged)
+    big = ((judged >= threshold) & whole) | open_sea
+    kept_member = member & ~big & whole
     kept_ring = big | kept_member
+    lost = (judged >= threshold) | member
     kept = []
     for k, p in enumerate(polys):
         if not kept_ring[k]:
@@ -441,14 +451,15 @@ def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), 
         holes = [rings[j] for j in np.flatnonzero(is_hole & kept_ring & (owner == k))]
         kept.append(shapely.Polygon(p.exterior, holes))
     alive = is_hole & kept_ring[owner]
-    lost = alive & member & ~kept_ring
+    dropped = alive & ~kept_ring
     return kept, {
         "islands_kept": int((alive & kept_ring).sum()),
-        "islands_dropped": int((alive & ~kept_ring & ~fragment & ~member).sum()),
+        "islands_dropped": int((dropped & ~fragment & ~lost).sum()),
         "islands_kept_as_members": int((alive & kept_member).sum()),
-        "fragments_dropped": int((alive & ~kept_ring & fragment).sum()),
+        "islands_lost": int((dropped & lost).sum()),
+        "fragments_dropped": int((dropped & fragment).sum()),
         "members_lost": sorted({str(names[k]) if len(names) else int(k)
-                                for k in member_of[lost]}),
+                                for k in member_of[dropped & member]}),
         "lakes_dropped": int((~is_hole & ~kept_ring).sum())}
 
 

@@ -419,7 +419,8 @@ def format_report(report: dict) -> str:
         f"{g['islands_kept']} island(s) kept, {g['islands_dropped']} dropped as too small "
         f"(and {report.get('islands_dropped_by_build', 0)} before the size field was final), "
         f"{g.get('fragments_dropped', 0)} fragment(s) the coast treatment split off islands "
-        f"dropped, {g['coast_points_kept']:,} of {g['coast_points_in']:,} coast points kept "
+        f"and {g.get('islands_lost', 0)} island(s) it peeled to specks dropped, "
+        f"{g['coast_points_kept']:,} of {g['coast_points_in']:,} coast points kept "
         f"(coarsen {g['coarsen']:g}), {g['coast_points_added']:,} added on segments longer "
         "than the size",
     ]
