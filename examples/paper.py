@@ -163,6 +163,9 @@ PARAMS = ("tuned", "printed-deg", "printed-km")
 """The parameter sets: our ramps, and the paper's Table 1 read as degrees of arc or as km."""
 
 VARIANTS = ("printed-deg-n", "printed-km-n")
+"""Table 1 read as degrees or km with the f1 ramp's size_max set to its f_max, so that
+delta1 = w / N (N elements across, as Eq. 13 intends, instead of the 5 N the printed ramp gives):
+what would reproduce Table 2 if the printed ramp is not what was run."""
 
 PRINTED_GRADATION = 1.0
 """``[size] gradation`` of the Table 1 runs: as printed, the width fields' cut-offs step the size
@@ -170,9 +173,6 @@ by up to 1000x within a cell (a size_max of 5,560 km against a few km in the str
 mesher can follow (printed-deg Arctic N = 20 without it: 299 triangles below gamma 0.3); slope
 1, the mildest limit a mesh can follow, changes the field near those steps only (there: none
 below 0.3, 797,311 triangles against 891,808)."""
-"""Table 1 read as degrees or km with the f1 ramp's size_max set to its f_max, so that
-delta1 = w / N (N elements across, as Eq. 13 intends, instead of the 5 N the printed ramp gives):
-what would reproduce Table 2 if the printed ramp is not what was run."""
 
 TABLE_1 = {
     "aegean": (Ramp(0.025, 25.0, 0.025, 5.0), Ramp(0.0, 25.0, 0.0, 5.0)),
