@@ -313,7 +313,8 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
 def _grown(parts, r):
     """Boxes around ``parts``, grown by BAND_MARGIN r and twice the larger side of their
     bounds, as one polygon."""
-    lo, hi = shapely.bounds(parts)[:, :2], shapely.bounds(parts)[:, 2:]
+    bounds = shapely.bounds(parts)
+    lo, hi = bounds[:, :2], bounds[:, 2:]
     d = BAND_MARGIN * r + 2 * (hi - lo).max(axis=1, keepdims=True)
     lo, hi = lo - d, hi + d
     return shapely.union_all(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))

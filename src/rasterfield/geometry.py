@@ -202,8 +202,8 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     keep : sequence of int
         Positions in ``coastlines`` of land never dropped as an island too small for the size
         (set members: a field was asked for them), unless the treatment left less than
-        :data:`PIECE_FLOOR` of them; ``islands_kept_as_members`` counts those kept below the threshold,
-        ``members_lost`` names those the treatment left below the floor.
+        :data:`PIECE_FLOOR` of them; ``islands_kept_as_members`` counts those kept below the
+        threshold, ``members_lost`` names those the treatment left below the floor.
 
     Raises
     ------
@@ -378,9 +378,8 @@ PIECE_FLOOR = 0.1
 """An island is meshed only if the treatment before meshing left it at least this fraction of
 the island threshold (about 0.6 s across), or of its area as read where that is smaller (a set
 member's): below, it peeled the island, thinner than the local size, down to a speck no
-triangle fits (one of GSHHS l, kept for its area as read, left 14
-slivers on the Arctic of Table 1 as printed). Reported as ``islands_lost`` (set members by name
-in ``members_lost``)."""
+triangle fits (one of GSHHS l, kept for its area as read, left 14 slivers on the Arctic of
+Table 1 as printed). Reported as ``islands_lost`` (set members by name in ``members_lost``)."""
 
 
 def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), names=()):
@@ -415,7 +414,7 @@ def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), 
         threshold = np.full(len(rings), float(min_island_area))
     is_hole = np.arange(len(rings)) >= len(polys)
     open_sea = ~is_hole & shapely.intersects(rings, shapely.box(*bounds).exterior)
-    judged = area.copy()  # the land as read, for the hole that is an island's main piece
+    read = np.zeros(len(rings))  # the land as read, for a hole that is an island's main piece
     fragment = np.zeros(len(rings), bool)
     member_of = np.full(len(rings), -1, np.int64)
     land = np.asarray(land, dtype=object)
@@ -430,12 +429,11 @@ def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), 
         order = np.lexsort((-overlap, j))
         first = np.r_[True, j[order][1:] != j[order][:-1]]
         main_h, main_j = h[order][first], j[order][first]
-        read = np.zeros(len(rings))
         np.add.at(read, main_h, shapely.area(land[main_j]))
-        judged = np.maximum(area, read)
         fragment[np.setdiff1d(h, main_h)] = True
         is_member = np.isin(main_j, members)
         member_of[main_h[is_member]] = main_j[is_member]
+    judged = np.maximum(area, read)
     member = member_of >= 0
     # not peeled down to a speck (an island smaller than the threshold as read, kept as a set
     # member, against its own area)
@@ -443,7 +441,7 @@ def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), 
     big = ((judged >= threshold) & whole) | open_sea
     kept_member = member & ~big & whole
     kept_ring = big | kept_member
-    lost = (judged >= threshold) | member
+    owed = (judged >= threshold) | member  # kept by the build, or named: lost if dropped
     kept = []
     for k, p in enumerate(polys):
         if not kept_ring[k]:
@@ -454,9 +452,9 @@ def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), 
     dropped = alive & ~kept_ring
     return kept, {
         "islands_kept": int((alive & kept_ring).sum()),
-        "islands_dropped": int((dropped & ~fragment & ~lost).sum()),
+        "islands_dropped": int((dropped & ~fragment & ~owed).sum()),
         "islands_kept_as_members": int((alive & kept_member).sum()),
-        "islands_lost": int((dropped & lost).sum()),
+        "islands_lost": int((dropped & owed).sum()),
         "fragments_dropped": int((dropped & fragment).sum()),
         "members_lost": sorted({str(names[k]) if len(names) else int(k)
                                 for k in member_of[dropped & member]}),
