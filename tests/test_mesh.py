@@ -153,6 +153,46 @@ def test_build_is_reused_when_the_config_is_unchanged(island, tmp_path):
     assert not first["build_reused"] and second["build_reused"]
 
 
+def test_figures_drawn_in_their_own_process_are_in_the_build_manifest(island, tmp_path):
+    """From a cold folder, size.png and mesh.png are drawn in the drawing process while the
+    mesh is made; size.png is in build.json's manifest, so the build is reused as complete."""
+    from rasterfield.config import load_config
+    from rasterfield.meshing import reusable
+
+    cfg, _, _ = island
+    out = tmp_path / "out"
+    report = run_mesh(cfg, out)
+    assert report["stages_beside"] == ["write size.png", "figure"]
+    assert all(report["timings_s"][k] > 0 for k in report["stages_beside"])
+    built = json.loads((out / "build.json").read_text())
+    assert "size.png" in built["manifest"] and "size.png" in built["outputs"]
+    for png in ("size.png", "mesh.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert reusable(out, load_config(cfg)) == (True, "reused")
+    (out / "size.png").write_bytes(b"not the figure")
+    assert not reusable(out, load_config(cfg))[0]
+
+
+def test_a_figure_failing_in_the_drawing_process_fails_the_mesh_and_leaves_nothing(
+        island, tmp_path, monkeypatch):
+    import operator
+
+    from rasterfield.meshing import Drawer
+
+    cfg, _, _ = island
+    real = Drawer.submit
+
+    def failing(self, stage, fn, *args, **kwargs):
+        if stage == "figure":  # 1 / 0 in the drawing process
+            return real(self, stage, operator.truediv, 1, 0)
+        return real(self, stage, fn, *args, **kwargs)
+
+    monkeypatch.setattr(Drawer, "submit", failing)
+    with pytest.raises(ZeroDivisionError):
+        run_mesh(cfg, tmp_path / "out")
+    assert list((tmp_path / "out").rglob("*")) == []
+
+
 def bad_config(tmp_path, land, bounds=None):
     write_coast(tmp_path / "bad.gpkg", land, [f"c{k}" for k in range(len(land))])
     extra = f"\n[mesh]\nbounds = {list(bounds)}\n" if bounds else ""

@@ -8,6 +8,7 @@ import json
 import logging
 import math
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 from rasterfield import layout
@@ -18,7 +19,7 @@ from rasterfield.grid import bilinear
 from rasterfield.gmsh_driver import ALGORITHMS, ExactSizer, mesh_sea
 from rasterfield.inputs import named, prepare, without
 from rasterfield.nesting import nested_size_at
-from rasterfield.pipeline import ISLANDS_DROPPED
+from rasterfield.pipeline import ISLANDS_DROPPED, record_files
 from rasterfield.io.geotiff import read_geotiff
 from rasterfield.mesh_report import (MeshError, elements_across, quality,
                                      size_conformity)
@@ -82,17 +83,22 @@ def run_mesh(config, out_dir, background: str = "pos", algorithm: str | None = N
     owns = [layout.is_mesh_output]  # becomes the build's when this run builds first
     with transaction.writing(out_dir, owns=lambda rel: owns[0](rel)) as stage:
         timings = Timings()
-        with timings.stage("size grid"):
-            reused, why = reusable(out_dir, config)
-            src = out_dir
-            if not reused:
-                from rasterfield.pipeline import write_build
+        with Drawer(timings) if figures else nullcontext() as drawer:
+            with timings.stage("size grid"):
+                reused, why = reusable(out_dir, config)
+                src = out_dir
+                if not reused:
+                    from rasterfield.pipeline import write_build
 
-                log.info("building first: %s", why)
-                write_build(config, stage, plot=figures)
-                src, owns[0] = stage, layout.is_build_output
-        report = _mesh(config, src, stage, background, algorithm, window, export, timings,
-                       figures)
+                    log.info("building first: %s", why)
+                    write_build(config, stage, plot=figures, drawer=drawer)
+                    src, owns[0] = stage, layout.is_build_output
+            report = _mesh(config, src, stage, background, algorithm, window, export, timings,
+                           drawer)
+            report["timings_s"] = timings.stages
+        if figures and not reused:
+            record_files(stage, [layout.SIZE_PNG])
+        report["stages_beside"] = drawer.names if figures else []
         report["build_reused"] = reused
         if not reused:
             report["build_reason"] = why
@@ -121,9 +127,64 @@ def mesh_geometry(config, built: dict, size, grid, mesh_size_at=None):
     return inputs, geometry, dropped
 
 
+class Drawer:
+    """The figures of a mesh run, drawn in a process of their own on the other core, while
+    this one builds, meshes and reports: matplotlib is imported there while the build runs,
+    and size.png and mesh.png (Python-heavy drawing, which on a thread would hold the GIL
+    against the build and the report) are drawn as soon as their data are ready. Each job is a
+    stage of ``timings`` (measured in the drawing process; ``names`` lists them). Leaving the
+    block waits for every job and raises the first error; after an error in the block the
+    block's error is raised."""
+
+    def __init__(self, timings: Timings):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        self._timings = timings
+        self._jobs: list = []
+        self.names: list[str] = []
+        # spawn, not fork: this process runs thread pools (numba's kernels, the writers)
+        self._pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"),
+                                         initializer=_figure_modules)
+
+    def submit(self, stage: str, fn, *args, **kwargs) -> None:
+        self.names.append(stage)
+        self._jobs.append((stage, self._pool.submit(_timed, fn, args, kwargs)))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        try:
+            for stage, job in self._jobs:
+                if kind is None:
+                    self._timings.stages[stage] = job.result()
+                else:
+                    job.exception()  # wait: nothing writes into a folder about to be discarded
+        finally:
+            self._pool.shutdown(wait=True)
+        return False
+
+
+def _figure_modules() -> None:
+    """What drawing a figure imports (matplotlib's Figure and Agg canvas, the plot module)."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+    import rasterfield.plot  # noqa: F401
+
+
+def _timed(fn, args, kwargs) -> float:
+    """Run a figure job in the drawing process; its wall time (its figure is not sent back)."""
+    t0 = time.perf_counter()
+    fn(*args, **kwargs)
+    return time.perf_counter() - t0
+
+
 def _mesh(config, src: Path, stage: Path, background, algorithm, window, export, timings,
-          figures: bool = True) -> dict:
-    """Mesh from the build in ``src``, writing the mesh files into ``stage``."""
+          drawer: Drawer | None) -> dict:
+    """Mesh from the build in ``src``, writing the mesh files into ``stage``; mesh.png drawn
+    on ``drawer`` (None: no figure)."""
     size, grid = read_geotiff(src / layout.SIZE_TIF)
     built = json.loads((src / layout.BUILD_JSON).read_text())
     with timings.stage("geometry"):
@@ -144,6 +205,13 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
     mesh = mesh_sea(geometry, size, grid, stage / layout.MESH_MSH, background=background,
                     algorithm=algorithm, files=src, timings=timings, exact=sizer,
                     size_at=size_at)
+    if drawer is not None:
+        from rasterfield.plot import plot_mesh, size_range_km
+
+        drawer.submit("figure", plot_mesh, stage / layout.MESH_PNG, mesh.xy, mesh.triangles,
+                      grid.crs, geometry, window, quality=mesh.quality,
+                      size_range=size_range_km(size, grid.crs),
+                      title=f"mesh of {config.path.name} ({len(mesh.triangles):,} triangles)")
     with timings.stage("report"):
         edges = mesh.edges()
         report = {
@@ -182,14 +250,6 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
             report["exports"] = write_exports(stage, export, mesh.xy, mesh.triangles,
                                               mesh.boundary, grid.crs, depth=depth,
                                               title=f"rasterfield mesh of {config.path.name}")
-    if figures:
-        from rasterfield.plot import plot_mesh, size_range_km
-
-        with timings.stage("figure"):
-            plot_mesh(stage / layout.MESH_PNG, mesh.xy, mesh.triangles, grid.crs, geometry,
-                      window, quality=mesh.quality, size_range=size_range_km(size, grid.crs),
-                      title=f"mesh of {config.path.name} ({len(mesh.triangles):,} triangles)")
-    report["timings_s"] = timings.stages
     return report
 
 

@@ -425,10 +425,15 @@ def settled_size_grid(config: Config, inputs: Inputs, timings: Timings, sink=Non
 
 
 def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
-                plot: bool = True, outputs=None) -> dict:
+                plot: bool = True, outputs=None, drawer=None) -> dict:
     """Compute the size field and write the build's outputs (:func:`rasterfield.layout.
     outputs_of` of ``outputs`` and ``plot``) into ``folder`` (a staging folder: no transaction
-    here), ``build.json`` last with the manifest of the others."""
+    here), ``build.json`` last with the manifest of the others.
+
+    ``drawer``: where size.png is drawn after this returns (``submit(stage, fn, *args)``, as
+    :class:`Beside`; ``rasterfield mesh`` draws it in another process while gmsh meshes); build.json is then written without
+    size.png's manifest entry, which the caller adds with :func:`record_files` once it is
+    drawn."""
     from rasterfield import nesting
     from rasterfield.io.geotiff import write_geotiff
     from rasterfield.io.pos import write_pos
@@ -444,7 +449,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     grid = inputs.grid
     # land is masked in the GeoTIFFs (values kept: gmsh interpolates across the coast)
     land = land_mask(inputs.coastlines, grid) if inputs.coastlines is not None else None
-    with _Beside(timings) as beside:
+    with Beside(timings) as beside:
         def sink(result: FieldResult):
             # the criterion beside, the size here: the field's grids are not held any longer
             name = result.config.name
@@ -463,8 +468,9 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
         if layout.SIZE_PNG in outputs:
             from rasterfield.plot import plot_size
 
-            beside.submit("write size.png", plot_size, folder / layout.SIZE_PNG, size, grid,
-                          inputs.coastlines, title=f"size field of {config.path.name}")
+            (drawer or beside).submit("write size.png", plot_size, folder / layout.SIZE_PNG,
+                                      size, grid, inputs.coastlines,
+                                      title=f"size field of {config.path.name}")
         if layout.SIZE_TIF in outputs:
             with timings.stage("write size.tif"):
                 write_geotiff(folder / layout.SIZE_TIF, size, grid, "size", land=land)
@@ -527,14 +533,26 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     if layout.SIZE_TIF not in outputs:  # the windows' GeoTIFFs come with size.tif
         for w in report["nesting"]["windows"]:
             del w["size"], w["criteria"]
-    written = [f for f in layout.build_files(config, outputs) if f != layout.BUILD_JSON]
+    later = {layout.BUILD_JSON} | ({layout.SIZE_PNG} if drawer is not None else set())
+    written = [f for f in layout.build_files(config, outputs) if f not in later]
     written += window_files
     report["manifest"] = manifest(folder, written)
     (folder / layout.BUILD_JSON).write_text(json.dumps(report, indent=2))
     return report
 
 
-class _Beside:
+def record_files(folder: Path, relpaths) -> None:
+    """Add files written after build.json (size.png drawn by a :func:`write_build` ``drawer``)
+    to its manifest, so that the build in ``folder`` (a staging folder) is complete."""
+    from rasterfield.transaction import manifest
+
+    path = Path(folder) / layout.BUILD_JSON
+    report = json.loads(path.read_text())
+    report["manifest"].update(manifest(folder, relpaths))
+    path.write_text(json.dumps(report, indent=2))
+
+
+class Beside:
     """Writers run on one thread beside the main one, each job a stage of ``timings`` (so
     stage times overlap; ``names`` lists the stages that ran here). GDAL compresses and writes
     with the GIL released, so on two cores a field's two GeoTIFFs are written at once, and
