@@ -14,7 +14,7 @@ from conftest import write_coast, write_config
 from scipy import sparse
 from scipy.sparse import csgraph
 
-from rasterfield import layout
+from rasterfield import layout, nesting
 from rasterfield.config import ConfigError, load_config
 from rasterfield.meshing import run_mesh
 from rasterfield.nesting import composite, refine_boxes
@@ -229,6 +229,53 @@ def test_refine_boxes_are_disjoint_and_hold_every_flagged_cell_with_its_margin()
     rows, cols = np.nonzero(flag)
     for r, c in zip(rows, cols):  # brute force: the margin around every flagged cell
         assert (cover[max(0, r - 3):r + 4, max(0, c - 3):c + 4] == 1).all()
+
+
+def _cover(boxes, shape):
+    cover = np.zeros(shape, int)
+    for b in boxes:
+        cover[b.row0:b.row1, b.col0:b.col1] += 1
+    return cover
+
+
+@pytest.mark.parametrize("margin", [0, 3, 4])
+def test_a_long_diagonal_band_is_cut_into_disjoint_windows_that_hold_it_with_its_margin(margin):
+    """One merged box would hold a diagonal coast's band and the empty triangles on either side
+    of it: the cut windows hold every flagged cell with its margin (brute force), each once,
+    in a small part of the box."""
+    from scipy import ndimage
+
+    rng = np.random.default_rng(7)
+    shape = (900, 1300)
+    flag = np.zeros(shape, bool)
+    t = np.arange(850)
+    col = (t * 1.4 + 10 * np.sin(t / 40)).astype(int)
+    for k in (-1, 0, 1):  # three cells wide: one 8-connected band
+        flag[t + 20, col + k + 1] = True
+    flag |= rng.random(shape) > 0.99995  # a few strays
+    boxes = refine_boxes(flag, margin=margin)
+    cover = _cover(boxes, shape)
+    assert cover.max() == 1
+    needed = ndimage.binary_dilation(flag, np.ones((2 * margin + 1,) * 2, bool))
+    assert (cover[needed] == 1).all()
+    merged = nesting.merge_boxes([nesting.Box(r, r + 1, c, c + 1).grown(margin)
+                                  & nesting.Box(0, shape[0], 0, shape[1])
+                                  for r, c in zip(*np.nonzero(flag))])
+    whole = max(b.size for b in merged)
+    assert len(boxes) > 10 and cover.sum() < 0.2 * whole, (len(boxes), cover.sum(), whole)
+
+
+def test_a_compact_cluster_keeps_its_one_box():
+    flag = np.zeros((200, 300), bool)
+    flag[50:90, 100:170] = np.random.default_rng(1).random((40, 70)) > 0.5
+    flag[50, 100] = flag[89, 169] = True
+    assert refine_boxes(flag) == [nesting.Box(50 - nesting.MARGIN, 90 + nesting.MARGIN,
+                                              100 - nesting.MARGIN, 170 + nesting.MARGIN)]
+
+
+def test_a_margin_wider_than_a_block_is_refused():
+    with pytest.raises(ValueError, match="margin 9"):
+        nesting.needed_blocks(np.ones((4, 4), bool), 9)
 
 
 def test_compare_reports_each_level_against_the_exact_field_within_its_bound(tmp_path):

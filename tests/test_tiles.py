@@ -470,22 +470,34 @@ def test_islands_dropped_by_a_fixed_area_need_no_plan_round(tmp_path, client):
     assert tiled["tiles"]["rounds"] == 1
 
 
-def test_merge_boxes_of_tile_clusters_equals_refine_boxes_of_the_whole_flag():
-    from rasterfield.nesting import MARGIN, refine_boxes
-    from rasterfield.tiles import _clusters, merge_boxes
+def test_boxes_planned_from_tile_clusters_and_blocks_equal_refine_boxes_of_the_whole_flag():
+    from rasterfield.nesting import (ACTIVE_BLOCK, MARGIN, cut_boxes, gather, merge_boxes,
+                                     needed_blocks, refine_boxes)
+    from rasterfield.tiles import _clusters
 
     rng = np.random.default_rng(0)
-    grid = Grid(0.0, 1000.0, 1.0, (90, 130), "EPSG:32634")
+    grid = Grid(0.0, 1000.0, 1.0, (190, 230), "EPSG:32634")
+    cuts = 0
     for trial in range(30):
         flag = np.zeros(grid.shape, bool)
         for _ in range(rng.integers(1, 12)):  # blobs and lines, some across seams
             r, c = rng.integers(0, grid.ny), rng.integers(0, grid.nx)
             h, w = rng.integers(1, 30), rng.integers(1, 30)
             flag[r:r + h, c:c + w] |= rng.uniform(size=flag[r:r + h, c:c + w].shape) < 0.3
+        if trial % 2:  # a diagonal band, merged into one mostly empty box and cut
+            t = np.arange(min(grid.shape))
+            flag[t, (t * 1.1).astype(int) % grid.nx] = True
         side = int(rng.integers(5, 40))
-        clusters = [b for t in tile_boxes(grid, side) for b in _clusters(flag[grid.box.slices(t)], t)]
-        got = merge_boxes([b.grown(MARGIN) & grid.box for b in clusters])
+        tiles = tile_boxes(grid, side)
+        clusters = [b for t in tiles for b in _clusters(flag[grid.box.slices(t)], t)]
+        needed = np.zeros((-(-grid.ny // ACTIVE_BLOCK), -(-grid.nx // ACTIVE_BLOCK)), bool)
+        for t in tiles:
+            gather(needed, needed_blocks(flag[grid.box.slices(t)], MARGIN, t.row0, t.col0))
+        merged = merge_boxes([b.grown(MARGIN) & grid.box for b in clusters])
+        got = cut_boxes(merged, needed)
         assert got == refine_boxes(flag), trial
+        cuts += len(got) > len(merged)
+    assert cuts >= 10
 
 
 def test_cut_holes_keeps_the_field_outside_the_holes_and_nothing_inside():

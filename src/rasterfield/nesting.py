@@ -124,27 +124,148 @@ def _active_in(active: np.ndarray, box: Box, block: int = ACTIVE_BLOCK) -> bool:
 
 def refine_boxes(flag: np.ndarray, margin: int = MARGIN) -> list[Box]:
     """Disjoint rectangles holding every flagged cell with ``margin`` cells around it, clipped to
-    the grid: 8-connected clusters of flagged cells, each boxed and grown, boxes that overlap
-    or touch merged, until none do. In the cells of ``flag``'s grid."""
+    the grid, sorted north-west first: 8-connected clusters of flagged cells, each boxed and
+    grown, boxes that overlap or touch merged until none do (:func:`merge_boxes`), and merged
+    boxes mostly empty cut (:func:`cut_boxes`). In the cells of ``flag``'s grid."""
     from scipy import ndimage
 
     if not flag.any():
         return []
     ny, nx = flag.shape
-    mask = flag
-    count = -1
-    while True:
-        labels, n = ndimage.label(mask, structure=np.ones((3, 3), bool))
-        boxes = [Box(max(0, s[0].start - margin), min(ny, s[0].stop + margin),
-                     max(0, s[1].start - margin), min(nx, s[1].stop + margin))
-                 for s in ndimage.find_objects(labels)]
-        if n == count:
-            return boxes
-        count = n
-        mask = np.zeros(flag.shape, bool)
-        for b in boxes:
-            mask[b.row0:b.row1, b.col0:b.col1] = True
-        margin = 0  # grown once; later rounds only merge
+    labels, _ = ndimage.label(flag, structure=np.ones((3, 3), bool))
+    clusters = [Box(s[0].start, s[0].stop, s[1].start, s[1].stop).grown(margin)
+                & Box(0, ny, 0, nx) for s in ndimage.find_objects(labels)]
+    needed = np.zeros((-(-ny // ACTIVE_BLOCK), -(-nx // ACTIVE_BLOCK)), bool)
+    gather(needed, needed_blocks(flag, margin))
+    return cut_boxes(merge_boxes(clusters), needed)
+
+
+def merge_boxes(boxes) -> list[Box]:
+    """Boxes that overlap or touch (8-connected: a shared edge or corner) merged into their
+    bounding box, until none do; sorted north-west first, by their first row then column.
+
+    On the boxes of the clusters of flagged cells grown by :data:`MARGIN` (and clipped to the
+    grid) this gives the same boxes from any cut of the clusters into pieces (a tile's,
+    :mod:`rasterfield.tiles`): the result is the smallest union of boxes, none touching
+    another, that holds them all, and merging only ever stays inside it.
+    """
+    import shapely
+    from scipy import sparse
+    from scipy.sparse import csgraph
+
+    b = np.array([[x.row0, x.row1, x.col0, x.col1] for x in boxes if not x.empty],
+                 np.int64).reshape(-1, 4)
+    while len(b) > 1:
+        # closed rectangles of cell edges meet exactly when their cells are 8-connected
+        geoms = shapely.box(b[:, 2], b[:, 0], b[:, 3], b[:, 1])
+        i, j = shapely.STRtree(geoms).query(geoms, predicate="intersects")
+        n, label = csgraph.connected_components(sparse.coo_matrix(
+            (np.ones(i.size), (i, j)), shape=(len(b), len(b))), directed=False)
+        if n == len(b):
+            break
+        lo = np.full((n, 2), np.iinfo(np.int64).max)
+        hi = np.full((n, 2), np.iinfo(np.int64).min)
+        np.minimum.at(lo, label, b[:, [0, 2]])
+        np.maximum.at(hi, label, b[:, [1, 3]])
+        b = np.column_stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]])
+    order = np.lexsort((b[:, 2], b[:, 0]))
+    return [Box(*map(int, r)) for r in b[order]]
+
+
+def needed_blocks(flag: np.ndarray, margin: int = MARGIN, row0: int = 0,
+                  col0: int = 0) -> tuple[int, int, np.ndarray]:
+    """The :data:`ACTIVE_BLOCK` blocks of the grid holding a cell within ``margin`` cells
+    (a square) of a flagged one: what a window must refine. ``flag`` is the cells from
+    ``(row0, col0)`` of the grid on; the blocks are those of the whole grid's lattice, and
+    may lie beyond the grid's edges. Returns ``(block row, block column, blocks)`` of the
+    first block and the bool blocks, as a tile's are gathered (:mod:`rasterfield.tiles`):
+    the union of the tiles' is the whole flag's."""
+    k = ACTIVE_BLOCK
+    if not 0 <= margin <= k:
+        raise ValueError(f"margin {margin} must be between 0 and the block side {k}")
+    ny, nx = flag.shape
+    b0, c0 = (row0 - margin) // k, (col0 - margin) // k
+    b1, c1 = -(-(row0 + ny + margin) // k), -(-(col0 + nx + margin) // k)
+    a = np.zeros(((b1 - b0) * k, (c1 - c0) * k), bool)
+    a[row0 - b0 * k:row0 - b0 * k + ny, col0 - c0 * k:col0 - c0 * k + nx] = flag
+    for axis in (1, 0):
+        # a block along ``axis`` is needed where it holds a flagged cell, or its neighbour
+        # one within ``margin`` of their common edge
+        a = np.moveaxis(a, axis, -1)
+        cut = a.reshape(*a.shape[:-1], -1, k)
+        full = cut.any(axis=-1)
+        if margin:
+            full[..., 1:] |= cut[..., :-1, k - margin:].any(axis=-1)
+            full[..., :-1] |= cut[..., 1:, :margin].any(axis=-1)
+        a = np.moveaxis(full, -1, axis)
+    return b0, c0, a
+
+
+def gather(blocks: np.ndarray, part: tuple[int, int, np.ndarray]) -> None:
+    """``blocks`` (of the whole grid) |= ``part`` (``(block row, block column, blocks)``, as
+    :func:`needed_blocks` gives them and a tile its active blocks), what lies beyond the grid
+    left out."""
+    r, c, a = part
+    a = a[max(0, -r):, max(0, -c):]
+    r, c = max(r, 0), max(c, 0)
+    a = a[:blocks.shape[0] - r, :blocks.shape[1] - c]
+    blocks[r:r + a.shape[0], c:c + a.shape[1]] |= a
+
+
+EFFICIENCY = 0.5
+"""A merged window is cut in two while fewer than this share of its blocks hold a cell it
+must refine (:func:`needed_blocks`): the under-resolved band along a long coast, merged into
+one box, would otherwise also cover the land and open sea on either side (the printed Arctic
+ramps asked for one window of 21862 x 21936 cells). Berger & Rigoutsos (1991) cut so, at a
+hole in the blocks' signature, else at the middle of the longer side."""
+CUT_BLOCKS = 8
+"""A window no more than this many blocks a side is not cut."""
+
+
+def cut_boxes(boxes: list[Box], needed: np.ndarray) -> list[Box]:
+    """``boxes`` (:func:`merge_boxes`'s, in cells of a grid) cut into disjoint pieces while
+    less than :data:`EFFICIENCY` of a piece's blocks are ``needed`` (the grid's
+    :func:`needed_blocks`): every needed cell of a box stays in one piece. A box efficient as
+    it is stays whole; pieces are cut along block edges and shrunk to the needed blocks they
+    hold, within their box. Sorted north-west first."""
+    k = ACTIVE_BLOCK
+    out = []
+
+    def cut(box: Box, r0, r1, c0, c1):
+        """The piece of ``box`` in the blocks ``r0:r1, c0:c1``."""
+        sub = needed[r0:r1, c0:c1]
+        rows, cols = np.flatnonzero(sub.any(axis=1)), np.flatnonzero(sub.any(axis=0))
+        if not rows.size:
+            return
+        r0, r1, c0, c1 = r0 + rows[0], r0 + rows[-1] + 1, c0 + cols[0], c0 + cols[-1] + 1
+        sub = needed[r0:r1, c0:c1]
+        piece = Box(r0 * k, r1 * k, c0 * k, c1 * k) & box
+        if sub.mean() >= EFFICIENCY or max(sub.shape) <= CUT_BLOCKS:
+            out.append(piece)
+            return
+        axis = 0 if sub.shape[0] >= sub.shape[1] else 1
+        holes = [np.flatnonzero(~sub.any(axis=1 - a)) for a in (0, 1)]
+        if holes[0].size or holes[1].size:  # a row or column of blocks nothing needs
+            axis = 0 if holes[0].size else 1
+            at = int(holes[axis][np.argmin(np.abs(holes[axis] - sub.shape[axis] / 2))])
+        else:
+            at = sub.shape[axis] // 2
+        if axis == 0:
+            cut(box, r0, r0 + at, c0, c1)
+            cut(box, r0 + at, r1, c0, c1)
+        else:
+            cut(box, r0, r1, c0, c0 + at)
+            cut(box, r0, r1, c0 + at, c1)
+
+    for box in boxes:
+        r0, c0 = box.row0 // k, box.col0 // k
+        r1, c1 = -(-box.row1 // k), -(-box.col1 // k)
+        sub = needed[r0:r1, c0:c1]
+        if sub.mean() >= EFFICIENCY:
+            out.append(box)
+        else:
+            cut(box, r0, r1, c0, c1)
+    return sorted(out, key=lambda b: (b.row0, b.col0))
 
 
 def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float,

@@ -45,7 +45,8 @@ islands it reads, and its clusters of under-resolved cells with where each field
 - **Nesting** (:mod:`rasterfield.nesting`) is planned on the whole grid, not per tile: the
   last round's clusters (boxes) are merged across the seams into the first level's windows
   exactly as :func:`rasterfield.nesting.refine_boxes` makes them on the whole grid
-  (:func:`merge_boxes`), each with the fields active in it, and each window is computed, with
+  (:func:`~rasterfield.nesting.merge_boxes`, then :func:`~rasterfield.nesting.cut_boxes`
+  on the blocks the tiles' flags need), each with the fields active in it, and each window is computed, with
   all its finer levels, by the one tile holding its north-west cell, in one more round of
   window-only tasks. Why not clip windows to the tiles: a cluster cut at a seam gives two
   smaller boxes, which cover less than the one-process window and may leave fields out of it,
@@ -337,6 +338,8 @@ def _compute(task: TileTask, grid: Grid) -> dict:
     level = level_size(inputs, Timings(), floor_of(config, inputs.grid), sink=sink,
                        grade=not task.windows)
     out = {"smallest": None, "clusters": _clusters(flag, tile) if task.nest else [],
+           "needed": nesting.needed_blocks(flag, nesting.MARGIN, tile.row0, tile.col0)
+           if task.nest else None,
            "active": active, "windows": [], "cells": base.size,
            "work_cells": sum(level.field_cells.values()) + level.work.all_cells}
     if task.vertices is not None:  # judged on the base level graded on its own
@@ -411,39 +414,6 @@ def _clusters(flag: np.ndarray, tile: Box) -> list[Box]:
     labels, _ = ndimage.label(flag, structure=np.ones((3, 3), bool))
     return [Box(s[0].start + tile.row0, s[0].stop + tile.row0, s[1].start + tile.col0,
                 s[1].stop + tile.col0) for s in ndimage.find_objects(labels)]
-
-
-def merge_boxes(boxes) -> list[Box]:
-    """Boxes that overlap or touch (8-connected: a shared edge or corner) merged into their
-    bounding box, until none do; sorted north-west first, by their first row then column.
-
-    On the boxes of the clusters of flagged cells grown by :data:`rasterfield.nesting.MARGIN`
-    (and clipped to the grid) this gives :func:`rasterfield.nesting.refine_boxes` of the whole
-    flag, in its order, from any cut of the clusters into pieces (a tile's): the result is the
-    smallest union of boxes, none touching another, that holds them all, and merging only ever
-    stays inside it.
-    """
-    import shapely
-    from scipy import sparse
-    from scipy.sparse import csgraph
-
-    b = np.array([[x.row0, x.row1, x.col0, x.col1] for x in boxes if not x.empty],
-                 np.int64).reshape(-1, 4)
-    while len(b) > 1:
-        # closed rectangles of cell edges meet exactly when their cells are 8-connected
-        geoms = shapely.box(b[:, 2], b[:, 0], b[:, 3], b[:, 1])
-        i, j = shapely.STRtree(geoms).query(geoms, predicate="intersects")
-        n, label = csgraph.connected_components(sparse.coo_matrix(
-            (np.ones(i.size), (i, j)), shape=(len(b), len(b))), directed=False)
-        if n == len(b):
-            break
-        lo = np.full((n, 2), np.iinfo(np.int64).max)
-        hi = np.full((n, 2), np.iinfo(np.int64).min)
-        np.minimum.at(lo, label, b[:, [0, 2]])
-        np.maximum.at(hi, label, b[:, [1, 3]])
-        b = np.column_stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]])
-    order = np.lexsort((b[:, 2], b[:, 0]))
-    return [Box(*map(int, r)) for r in b[order]]
 
 
 def _owned(task: TileTask, windows: list) -> list[dict]:
@@ -723,9 +693,10 @@ class _Rounds:
         from rasterfield.nesting import ACTIVE_BLOCK as k
 
         grid = self.grid
-        plan = _Plan(np.full(candidates, np.inf), [],
-                     {fc.name: np.zeros((-(-grid.ny // k), -(-grid.nx // k)), bool)
-                      for fc in self.config.fields} if nest else {})
+        blocks = (-(-grid.ny // k), -(-grid.nx // k))
+        plan = _Plan(np.full(candidates, np.inf), [], np.zeros(blocks, bool) if nest else None,
+                     {fc.name: np.zeros(blocks, bool) for fc in self.config.fields}
+                     if nest else {})
         tasks = []
         for i, b in enumerate(self.boxes):
             base = (b.grown(self.g_halo) | _ext(grid, b)) & grid.box
@@ -761,15 +732,20 @@ class _Plan:
 
     smallest: np.ndarray
     clusters: list
+    needed: np.ndarray | None
     active: dict
 
     def add(self, r: dict) -> None:
+        from rasterfield.nesting import gather
+
         if r["smallest"] is not None:
             ids, values = r["smallest"]
             np.minimum.at(self.smallest, ids, values)
         self.clusters += r["clusters"]
-        for name, (row0, col0, blocks) in r["active"].items():
-            self.active[name][row0:row0 + blocks.shape[0], col0:col0 + blocks.shape[1]] |= blocks
+        if r["needed"] is not None:
+            gather(self.needed, r["needed"])
+        for name, part in r["active"].items():
+            gather(self.active[name], part)
 
 
 def _sent(coast, sets, grid: Grid, box: Box, halo: int):
@@ -862,9 +838,10 @@ def _first_level(config: Config, grid: Grid, side: int, plan: _Plan) -> list[Win
     from a round's clusters and active blocks, each owned by the tile holding its north-west
     cell."""
     from rasterfield.nesting import ACTIVE_BLOCK as k
-    from rasterfield.nesting import MARGIN
+    from rasterfield.nesting import MARGIN, cut_boxes, merge_boxes
 
-    merged = merge_boxes([b.grown(MARGIN) & grid.box for b in plan.clusters])
+    merged = cut_boxes(merge_boxes([b.grown(MARGIN) & grid.box for b in plan.clusters]),
+                       plan.needed)
     out = []
     for i, b in enumerate(merged):
         only = tuple(fc.name for fc in config.fields if plan.active[fc.name][
