@@ -237,7 +237,8 @@ def cut_boxes(boxes: list[Box], needed: np.ndarray) -> list[Box]:
         rows, cols = np.flatnonzero(sub.any(axis=1)), np.flatnonzero(sub.any(axis=0))
         if not rows.size:
             return
-        r0, r1, c0, c1 = r0 + rows[0], r0 + rows[-1] + 1, c0 + cols[0], c0 + cols[-1] + 1
+        r0, r1 = r0 + int(rows[0]), r0 + int(rows[-1]) + 1
+        c0, c1 = c0 + int(cols[0]), c0 + int(cols[-1]) + 1
         sub = needed[r0:r1, c0:c1]
         piece = Box(r0 * k, r1 * k, c0 * k, c1 * k) & box
         if sub.mean() >= EFFICIENCY or max(sub.shape) <= CUT_BLOCKS:
