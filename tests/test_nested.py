@@ -265,6 +265,44 @@ def test_a_long_diagonal_band_is_cut_into_disjoint_windows_that_hold_it_with_its
     assert len(boxes) > 10 and cover.sum() < 0.2 * whole, (len(boxes), cover.sum(), whole)
 
 
+def test_a_diagonal_channel_gets_cut_windows_equal_to_a_uniform_fine_build(tmp_path):
+    """A channel 90 m wide across a 20 x 12 km grid of 100 m cells, at 31 degrees: its band of
+    under-resolved cells, merged into one box, would be most of the grid. The windows are cut
+    (written to build.json, disjoint, about half the grid) and inside each the sizes are
+    those of the whole grid built at 50 m."""
+    gap, slope = 90.0, 0.6
+    up = gap * (1 + slope ** 2) ** 0.5  # vertical offset of the north shore
+    south = shapely.Polygon([(-30000, -30000 * slope), (30000, 30000 * slope), (30000, -30000)])
+    north = shapely.Polygon([(-30000, -30000 * slope + up), (30000, 30000 * slope + up),
+                             (-30000, 30000)])
+    write_coast(tmp_path / "coast.gpkg", [south, north], ["south", "north"])
+
+    def config(h, name):
+        fields = [{"name": "channel", "criterion": "strait", "port": "south",
+                   "starboard": "north", "n": 6, "f_min": 0.0, "f_max": 600.0,
+                   "size_min": 0.0, "size_max": 600.0}]
+        return load_config(write_config(
+            tmp_path / name, {"crs": CRS, "bounds": [-10000.0, -6000.0, 10000.0, 6000.0],
+                              "resolution": h, "finest": 50.0},
+            {"path": "coast.gpkg", "id": "name"},
+            {"south": {"ids": ["south"]}, "north": {"ids": ["north"]}}, fields))
+
+    report = build(config(100.0, "c.toml"), tmp_path / "out", plot=False)
+    windows = report["nesting"]["windows"]
+    assert len(windows) > 3 and {w["level"] for w in windows} == {1}
+    cover = np.zeros((120 * 2, 200 * 2), int)  # 50 m cells of the grid
+    from rasterfield.io.geotiff import read_geotiff
+
+    uniform = size_grid(config(50.0, "u.toml"))
+    for w in windows:
+        values, grid = read_geotiff(tmp_path / "out" / w["size"])
+        r0, c0 = round((6000.0 - grid.ymax) / 50.0), round((grid.xmin + 10000.0) / 50.0)
+        cover[r0:r0 + grid.ny, c0:c0 + grid.nx] += 1
+        np.testing.assert_allclose(values, uniform.size[r0:r0 + grid.ny, c0:c0 + grid.nx],
+                                   rtol=2e-7, atol=0)
+    assert cover.max() == 1 and cover.sum() < 0.6 * cover.size, cover.sum() / cover.size
+
+
 def test_a_compact_cluster_keeps_its_one_box():
     flag = np.zeros((200, 300), bool)
     flag[50:90, 100:170] = np.random.default_rng(1).random((40, 70)) > 0.5
