@@ -173,11 +173,28 @@ def test_figures_drawn_in_their_own_process_are_in_the_build_manifest(island, tm
     assert not reusable(out, load_config(cfg))[0]
 
 
+def test_a_script_without_a_main_guard_meshes_with_its_figures(island, tmp_path):
+    """The drawing process is a plain child, not a multiprocessing worker that would run the
+    caller's script again."""
+    import subprocess
+    import sys
+
+    cfg, _, _ = island
+    script = tmp_path / "script.py"
+    script.write_text(f"import rasterfield\nrasterfield.mesh({str(cfg)!r}, {str(tmp_path / 'o')!r})\n"
+                      "print('meshed once')\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("meshed once") == 1
+    assert (tmp_path / "o" / "mesh.png").is_file() and (tmp_path / "o" / "size.png").is_file()
+
+
 def test_a_figure_failing_in_the_drawing_process_fails_the_mesh_and_leaves_nothing(
         island, tmp_path, monkeypatch):
     import operator
 
-    from rasterfield.meshing import Drawer
+    from rasterfield._drawer import Drawer
 
     cfg, _, _ = island
     real = Drawer.submit

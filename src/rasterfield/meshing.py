@@ -12,6 +12,7 @@ from contextlib import nullcontext
 from pathlib import Path
 
 from rasterfield import layout
+from rasterfield._drawer import Drawer
 from rasterfield.coastclean import strait_sides
 from rasterfield.config import Config, as_config
 from rasterfield.geometry import sea_geometry
@@ -125,60 +126,6 @@ def mesh_geometry(config, built: dict, size, grid, mesh_size_at=None):
                             mesh_size_at=mesh_size_at,
                             keep=named(inputs.sets))
     return inputs, geometry, dropped
-
-
-class Drawer:
-    """The figures of a mesh run, drawn in a process of their own on the other core, while
-    this one builds, meshes and reports: matplotlib is imported there while the build runs,
-    and size.png and mesh.png (Python-heavy drawing, which on a thread would hold the GIL
-    against the build and the report) are drawn as soon as their data are ready. Each job is a
-    stage of ``timings`` (measured in the drawing process; ``names`` lists them). Leaving the
-    block waits for every job and raises the first error; after an error in the block the
-    block's error is raised."""
-
-    def __init__(self, timings: Timings):
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        self._timings = timings
-        self._jobs: list = []
-        self.names: list[str] = []
-        # spawn, not fork: this process runs thread pools (numba's kernels, the writers)
-        self._pool = ProcessPoolExecutor(1, multiprocessing.get_context("spawn"),
-                                         initializer=_figure_modules)
-
-    def submit(self, stage: str, fn, *args, **kwargs) -> None:
-        self.names.append(stage)
-        self._jobs.append((stage, self._pool.submit(_timed, fn, args, kwargs)))
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, kind, exc, tb):
-        try:
-            for stage, job in self._jobs:
-                if kind is None:
-                    self._timings.stages[stage] = job.result()
-                else:
-                    job.exception()  # wait: nothing writes into a folder about to be discarded
-        finally:
-            self._pool.shutdown(wait=True)
-        return False
-
-
-def _figure_modules() -> None:
-    """What drawing a figure imports (matplotlib's Figure and Agg canvas, the plot module)."""
-    import matplotlib.backends.backend_agg  # noqa: F401
-    import matplotlib.figure  # noqa: F401
-
-    import rasterfield.plot  # noqa: F401
-
-
-def _timed(fn, args, kwargs) -> float:
-    """Run a figure job in the drawing process; its wall time (its figure is not sent back)."""
-    t0 = time.perf_counter()
-    fn(*args, **kwargs)
-    return time.perf_counter() - t0
 
 
 def _mesh(config, src: Path, stage: Path, background, algorithm, window, export, timings,

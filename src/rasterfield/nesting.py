@@ -215,9 +215,10 @@ def gather(blocks: np.ndarray, part: tuple[int, int, np.ndarray]) -> None:
 EFFICIENCY = 0.5
 """A merged window is cut in two while fewer than this share of its blocks hold a cell it
 must refine (:func:`needed_blocks`): the under-resolved band along a long coast, merged into
-one box, would otherwise also cover the land and open sea on either side (the printed Arctic
-ramps asked for one window of 21862 x 21936 cells). Berger & Rigoutsos (1991) cut so, at a
-hole in the blocks' signature, else at the middle of the longer side."""
+one box, would otherwise also cover the land and open sea on either side (Table 1's ramps
+read as km asked the Aegean for one window of 21862 x 21936 cells at 31.25 m). Berger &
+Rigoutsos (1991) cut so: at a hole in the blocks' signature, else at the middle of the longer
+side."""
 CUT_BLOCKS = 8
 """A window no more than this many blocks a side is not cut."""
 

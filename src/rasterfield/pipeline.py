@@ -430,10 +430,11 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     outputs_of` of ``outputs`` and ``plot``) into ``folder`` (a staging folder: no transaction
     here), ``build.json`` last with the manifest of the others.
 
-    ``drawer``: where size.png is drawn after this returns (``submit(stage, fn, *args)``, as
-    :class:`Beside`; ``rasterfield mesh`` draws it in another process while gmsh meshes); build.json is then written without
-    size.png's manifest entry, which the caller adds with :func:`record_files` once it is
-    drawn."""
+    ``drawer``: where size.png is drawn after this returns (``drawer.submit(stage, fn,
+    *args, **kwargs)``: ``rasterfield mesh`` draws it in its drawing process,
+    :class:`rasterfield._drawer.Drawer`, while gmsh meshes); build.json is then written
+    without size.png's manifest entry, which the caller adds with :func:`record_files` once
+    size.png is drawn."""
     from rasterfield import nesting
     from rasterfield.io.geotiff import write_geotiff
     from rasterfield.io.pos import write_pos
@@ -449,7 +450,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     grid = inputs.grid
     # land is masked in the GeoTIFFs (values kept: gmsh interpolates across the coast)
     land = land_mask(inputs.coastlines, grid) if inputs.coastlines is not None else None
-    with Beside(timings) as beside:
+    with _Beside(timings) as beside:
         def sink(result: FieldResult):
             # the criterion beside, the size here: the field's grids are not held any longer
             name = result.config.name
@@ -552,7 +553,7 @@ def record_files(folder: Path, relpaths) -> None:
     path.write_text(json.dumps(report, indent=2))
 
 
-class Beside:
+class _Beside:
     """Writers run on one thread beside the main one, each job a stage of ``timings`` (so
     stage times overlap; ``names`` lists the stages that ran here). GDAL compresses and writes
     with the GIL released, so on two cores a field's two GeoTIFFs are written at once, and

@@ -46,9 +46,9 @@ islands it reads, and its clusters of under-resolved cells with where each field
   last round's clusters (boxes) are merged across the seams into the first level's windows
   exactly as :func:`rasterfield.nesting.refine_boxes` makes them on the whole grid
   (:func:`~rasterfield.nesting.merge_boxes`, then :func:`~rasterfield.nesting.cut_boxes`
-  on the blocks the tiles' flags need), each with the fields active in it, and each window is computed, with
-  all its finer levels, by the one tile holding its north-west cell, in one more round of
-  window-only tasks. Why not clip windows to the tiles: a cluster cut at a seam gives two
+  on the blocks the tiles' flags need), each with the fields active in it, and each window
+  is computed, with all its finer levels, by the one tile holding its north-west cell, in
+  one more round of window-only tasks. Why not clip windows to the tiles: a cluster cut at a seam gives two
   smaller boxes, which cover less than the one-process window and may leave fields out of it,
   so the fine sizes would differ; a window planned on the whole grid is the one-process
   window, so its sizes (computed with its own exact, source-bounded halo,

@@ -1,0 +1,104 @@
+"""Figures drawn in a process of their own (``python -m rasterfield._drawer``), on the other core.
+
+``rasterfield mesh`` starts one at its beginning: matplotlib is imported there while the build
+runs, size.png is drawn while gmsh meshes and mesh.png while the report is computed. On a
+thread the drawing (Python-heavy) would hold the GIL against the build and the report (measured
+on the base scene of ``benchmarks/bench_mesh_peer.py``: 3.9 s in line, 5.3 s with a drawing
+thread, 3.1 s with this process). A plain child process, not :mod:`multiprocessing`: a spawned
+worker imports the caller's main module again, which re-runs a user's script that has no
+``if __name__ == "__main__"`` guard.
+
+Jobs are ``(function, args, kwargs)`` pickled to the child's stdin, in order; the child answers
+each with its wall time or the exception it raised. A thread here sends them and reads the
+answers, so that the caller never waits for the pipe.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import subprocess
+import sys
+import time
+
+from rasterfield.timing import Timings
+
+
+class Drawer:
+    """The drawing process, as a context manager. :meth:`submit` queues a job (a stage of
+    ``timings``, measured in the child; ``names`` lists them). Leaving the block waits for every
+    job and raises the first job's error; after an error in the block it waits too (nothing
+    writes into a folder the caller is about to discard), and the block's error is raised."""
+
+    def __init__(self, timings: Timings):
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._timings = timings
+        self._jobs: list = []
+        self.names: list[str] = []
+        # the child imports what this process imports, from where it imports it
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
+        self._child = subprocess.Popen([sys.executable, "-m", "rasterfield._drawer"],
+                                       stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        self._sender = ThreadPoolExecutor(1, thread_name_prefix="rasterfield-drawer")
+
+    def submit(self, stage: str, fn, *args, **kwargs) -> None:
+        self.names.append(stage)
+        self._jobs.append((stage, self._sender.submit(self._call, fn, args, kwargs)))
+
+    def _call(self, fn, args, kwargs) -> float:
+        pickle.dump((fn, args, kwargs), self._child.stdin, pickle.HIGHEST_PROTOCOL)
+        self._child.stdin.flush()
+        try:
+            ok, value = pickle.load(self._child.stdout)
+        except EOFError:
+            raise RuntimeError(f"the drawing process ended (exit code {self._child.wait()}) "
+                               "before it drew the figure") from None
+        if not ok:
+            raise value
+        return value
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        try:
+            for stage, job in self._jobs:
+                if kind is None:
+                    self._timings.stages[stage] = job.result()
+                else:
+                    job.exception()
+        finally:
+            self._sender.shutdown(wait=True)
+            self._child.stdin.close()
+            self._child.wait()
+            self._child.stdout.close()
+        return False
+
+
+def main() -> None:
+    """The child: import matplotlib, then run the jobs from stdin until it closes."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+
+    import rasterfield.plot  # noqa: F401
+
+    jobs, answers = sys.stdin.buffer, sys.stdout.buffer
+    sys.stdout = sys.stderr  # nothing printed may corrupt the answers
+    while True:
+        try:
+            fn, args, kwargs = pickle.load(jobs)
+        except EOFError:
+            return
+        t0 = time.perf_counter()
+        try:
+            fn(*args, **kwargs)
+            answer = (True, time.perf_counter() - t0)
+        except Exception as exc:  # sent back, raised there
+            answer = (False, exc)
+        pickle.dump(answer, answers, pickle.HIGHEST_PROTOCOL)
+        answers.flush()
+
+
+if __name__ == "__main__":
+    main()
