@@ -167,6 +167,23 @@ VARIANTS = ("printed-deg-n", "printed-km-n")
 delta1 = w / N (N elements across, as Eq. 13 intends, instead of the 5 N the printed ramp gives):
 what would reproduce Table 2 if the printed ramp is not what was run."""
 
+NOT_NESTED = ("aegean", "indonesia")
+"""Domains whose Table 1 runs read as km are built without nesting (their meshes predict 5-14 M
+triangles, far above --max-elements, so they are not meshed either way): see
+:data:`NOT_NESTED_WHY`."""
+NOT_NESTED_WHY = ("Table 1 read as km asks for sizes of metres along every coast: nested, the "
+                  "Aegean at N = 5 computed 4,063 windows in 11 min (peak 2.2 GiB) and was "
+                  "still on level 5 of 5 (a window at 15.6 m pays up to 0.9 s for its strait "
+                  "field's far shore)")
+
+
+def nesting_off(domain: Domain, params: str) -> str | None:
+    """Why a domain's runs with ``params`` are built without nesting, or None."""
+    if params.startswith("printed-km") and domain.key in NOT_NESTED:
+        return NOT_NESTED_WHY
+    return None
+
+
 PRINTED_GRADATION = 1.0
 """``[size] gradation`` of the Table 1 runs: as printed, the width fields' cut-offs step the size
 by up to 1000x within a cell (a size_max of 5,560 km against a few km in the straits), steps no
@@ -271,11 +288,11 @@ def reach_km(domain: Domain, n: int, params: str, sizes: float = 1.0) -> float:
 
 def config_text(domain: Domain, n: int, gshhs: str | None = None,
                 resolution: float | None = None, sizes: float = 1.0,
-                params: str = "tuned", nest: bool = True) -> str:
+                params: str = "tuned", nest: bool | None = None) -> str:
     """The TOML config of a domain with ``n`` elements across (0: the background field only),
     with the ramps of ``params`` (see :data:`PARAMS`); ``sizes`` multiplies every tuned ramp
     length (the printed ramps are always as printed); ``nest=False`` sets ``[grid] finest`` to
-    the resolution (see :func:`run`)."""
+    the resolution (see :func:`run`), as the default does where :func:`nesting_off` says so."""
     resolution = resolution or domain.resolution
     gshhs = gshhs or domain.gshhs
     grid = stereographic_grid(domain, resolution)
@@ -308,8 +325,11 @@ def config_text(domain: Domain, n: int, gshhs: str | None = None,
         f"lonlat_bounds = {list(domain.lonlat_bounds)}",
         f"resolution = {float(resolution)!r}",
     ]
+    if nest is None:
+        nest = nesting_off(domain, params) is None
     if not nest:
-        lines += ["# nesting off: its windows would not fit in memory (status.json says why)",
+        lines += ["# nesting off: examples/paper.py builds this without nested windows",
+                  "# (nesting_off there, and the status.json of a run, say why)",
                   f"finest = {float(resolution)!r}"]
     if params != "tuned" and reach_km(domain, n, params) > domain.halo_cap:
         lines += [f"# the cut-off reaches {reach_km(domain, n, params):,.0f} km: halo capped "
@@ -410,7 +430,8 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
     gshhs = "c" if quick else domain.gshhs
     resolution = domain.resolution * (QUICK_COARSENING if quick else 1.0)
     text, flat = (config_text(domain, n, gshhs, resolution, QUICK_SIZES if quick else 1.0,
-                              params, nest=nest) for nest in (True, False))
+                              params, nest=nest) for nest in (None, False))
+    off = nesting_off(domain, params)
     if resume and not reuse:
         # a run built without nesting (see below) holds that config
         reuse = any(_finished(folder, t, mesh) for t in (text, flat))
@@ -419,7 +440,6 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
         path = folder / "config.toml"
         if not path.is_file() or path.read_text() != text:
             _write_atomic(path, text)
-        nesting_off = None
         if not (folder / "build.json").is_file() or not _reusable(folder, path):
             try:
                 build(load_config(path), folder, plot=False)
@@ -428,13 +448,13 @@ def run(domain: Domain, n: int, out: Path, quick: bool, params: str = "tuned",
                 # nested windows then exceed the memory; build without them, and say so
                 if "nested window" not in str(e):
                     raise
-                nesting_off = str(e)
+                off = str(e)
                 _write_atomic(path, flat)
                 build(load_config(path), folder, plot=False)
         predicted = predicted_elements(folder)
         capped = params != "tuned" and reach_km(domain, n, params) > domain.halo_cap
         status = {"predicted": predicted, "halo_capped": capped,
-                  **({"nesting_off": nesting_off} if nesting_off else {}),
+                  **({"nesting_off": off} if off else {}),
                   "max_coast_distance_km": max_sea_value(folder / "criteria" / "coast.tif")
                   / 1000.0}
         if predicted > max_elements:

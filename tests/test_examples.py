@@ -208,7 +208,10 @@ def test_a_run_predicting_too_many_elements_is_refused_before_meshing(paper, tmp
     assert f"{res['predicted']:,.0f}" in res["refused"]
     folder = tmp_path / "printed-km" / "aegean" / "n0"
     assert (folder / "size.tif").is_file() and not (folder / "mesh.msh").exists()
-    assert paper._cell(res) == f"not meshed: predicts {res['predicted']:,.0f}"
+    # built without nesting (paper.nesting_off), and the table says so
+    assert res["nesting_off"] == paper.NOT_NESTED_WHY
+    assert res["build"]["nesting"]["windows"] == []
+    assert paper._cell(res) == f"not meshed: predicts {res['predicted']:,.0f} (not nested)"
 
 
 def test_quick_results_carry_only_this_runs_numbers(paper, quick):
