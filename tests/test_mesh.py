@@ -173,6 +173,17 @@ def test_figures_drawn_in_their_own_process_are_in_the_build_manifest(island, tm
     assert not reusable(out, load_config(cfg))[0]
 
 
+def test_a_drawing_process_that_dies_is_a_clear_error():
+    import os
+
+    from rasterfield._drawer import Drawer
+    from rasterfield.timing import Timings
+
+    with pytest.raises(RuntimeError, match=r"drawing process ended \(exit code 3\)"):
+        with Drawer(Timings()) as drawer:
+            drawer.submit("figure", os._exit, 3)
+
+
 def test_a_script_without_a_main_guard_meshes_with_its_figures(island, tmp_path):
     """The drawing process is a plain child, not a multiprocessing worker that would run the
     caller's script again."""

@@ -47,11 +47,11 @@ class Drawer:
         self._jobs.append((stage, self._sender.submit(self._call, fn, args, kwargs)))
 
     def _call(self, fn, args, kwargs) -> float:
-        pickle.dump((fn, args, kwargs), self._child.stdin, pickle.HIGHEST_PROTOCOL)
-        self._child.stdin.flush()
         try:
+            pickle.dump((fn, args, kwargs), self._child.stdin, pickle.HIGHEST_PROTOCOL)
+            self._child.stdin.flush()
             ok, value = pickle.load(self._child.stdout)
-        except EOFError:
+        except (BrokenPipeError, EOFError):  # its traceback, if any, is on stderr
             raise RuntimeError(f"the drawing process ended (exit code {self._child.wait()}) "
                                "before it drew the figure") from None
         if not ok:
