@@ -239,10 +239,12 @@ def _cover(boxes, shape):
 
 
 @pytest.mark.parametrize("margin", [0, 3, 4])
-def test_a_long_diagonal_band_is_cut_into_disjoint_windows_that_hold_it_with_its_margin(margin):
+def test_a_long_diagonal_band_is_cut_into_disjoint_windows_that_hold_it_with_its_margin(
+        margin, monkeypatch):
     """One merged box would hold a diagonal coast's band and the empty triangles on either side
     of it: the cut windows hold every flagged cell with its margin (brute force), each once,
-    in a small part of the box."""
+    in a small part of the box. Below CUT_ABOVE (here lowered to windows of 64 x 64 of the
+    band's cells) the box is left whole."""
     from scipy import ndimage
 
     rng = np.random.default_rng(7)
@@ -253,6 +255,8 @@ def test_a_long_diagonal_band_is_cut_into_disjoint_windows_that_hold_it_with_its
     for k in (-1, 0, 1):  # three cells wide: one 8-connected band
         flag[t + 20, col + k + 1] = True
     flag |= rng.random(shape) > 0.99995  # a few strays
+    whole = refine_boxes(flag, margin=margin)
+    monkeypatch.setattr(nesting, "CUT_ABOVE", 4 * 64 * 64)
     boxes = refine_boxes(flag, margin=margin)
     cover = _cover(boxes, shape)
     assert cover.max() == 1
@@ -261,11 +265,13 @@ def test_a_long_diagonal_band_is_cut_into_disjoint_windows_that_hold_it_with_its
     merged = nesting.merge_boxes([nesting.Box(r, r + 1, c, c + 1).grown(margin)
                                   & nesting.Box(0, shape[0], 0, shape[1])
                                   for r, c in zip(*np.nonzero(flag))])
-    whole = max(b.size for b in merged)
-    assert len(boxes) > 10 and cover.sum() < 0.2 * whole, (len(boxes), cover.sum(), whole)
+    assert whole == merged  # the default CUT_ABOVE leaves a box of 1 M cells whole
+    largest = max(b.size for b in merged)
+    assert len(boxes) > 10 and cover.sum() < 0.2 * largest, (len(boxes), cover.sum(), largest)
 
 
-def test_a_diagonal_channel_gets_cut_windows_equal_to_a_uniform_fine_build(tmp_path):
+def test_a_diagonal_channel_gets_cut_windows_equal_to_a_uniform_fine_build(tmp_path,
+                                                                           monkeypatch):
     """A channel 90 m wide across a 20 x 12 km grid of 100 m cells, at 31 degrees: its band of
     under-resolved cells, merged into one box, would be most of the grid. The windows are cut
     (written to build.json, disjoint, about half the grid) and inside each the sizes are
@@ -287,6 +293,7 @@ def test_a_diagonal_channel_gets_cut_windows_equal_to_a_uniform_fine_build(tmp_p
             {"path": "coast.gpkg", "id": "name"},
             {"south": {"ids": ["south"]}, "north": {"ids": ["north"]}}, fields))
 
+    monkeypatch.setattr(nesting, "CUT_ABOVE", 4 * 32 * 32)  # windows above 64 x 64 cut
     report = build(config(100.0, "c.toml"), tmp_path / "out", plot=False)
     windows = report["nesting"]["windows"]
     assert len(windows) > 3 and {w["level"] for w in windows} == {1}

@@ -213,22 +213,27 @@ def gather(blocks: np.ndarray, part: tuple[int, int, np.ndarray]) -> None:
 
 
 EFFICIENCY = 0.5
-"""A merged window is cut in two while fewer than this share of its blocks hold a cell it
-must refine (:func:`needed_blocks`): the under-resolved band along a long coast, merged into
-one box, would otherwise also cover the land and open sea on either side (Table 1's ramps
-read as km asked the Aegean for one window of 21862 x 21936 cells at 31.25 m). Berger &
-Rigoutsos (1991) cut so: at a hole in the blocks' signature, else at the middle of the longer
-side."""
-CUT_BLOCKS = 8
-"""A window no more than this many blocks a side is not cut."""
+"""A merged window larger than :data:`CUT_ABOVE` is cut in two while fewer than this share of
+its blocks hold a cell it must refine (:func:`needed_blocks`): the under-resolved band along a
+long coast, merged into one box, would otherwise also cover the land and open sea on either
+side (Table 1's ramps read as km asked the Aegean for one window of 21862 x 21936 cells at
+31.25 m, 34 GiB). Berger & Rigoutsos (1991) cut so: at a hole in the blocks' signature, else at
+the middle of the longer side."""
+CUT_ABOVE = 2 ** 26
+"""A window of at most this many cells (its own, half the parent's size) is not cut: it pays
+its source-bounded halo once, and its arrays fit in about 2 GiB (32 B/cell). Cut into small
+pieces, each pays a halo reaching the shores its fields need: the printed-deg Indonesia's
+largest window (18.8 M cells, 3.5 s) took over 10 min as hundreds of pieces, and the printed-km
+Aegean's 4,063 pieces were not done in 11 min."""
 
 
 def cut_boxes(boxes: list[Box], needed: np.ndarray) -> list[Box]:
-    """``boxes`` (:func:`merge_boxes`'s, in cells of a grid) cut into disjoint pieces while
-    less than :data:`EFFICIENCY` of a piece's blocks are ``needed`` (the grid's
-    :func:`needed_blocks`): every needed cell of a box stays in one piece. A box efficient as
-    it is stays whole; pieces are cut along block edges and shrunk to the needed blocks they
-    hold, within their box. Sorted north-west first."""
+    """``boxes`` (:func:`merge_boxes`'s, in cells of a grid) cut into disjoint pieces while a
+    piece's window (4 of its cells to each of the grid's) is larger than :data:`CUT_ABOVE` and
+    less than :data:`EFFICIENCY` of its blocks are ``needed`` (the grid's
+    :func:`needed_blocks`): every needed cell of a box stays in one piece. A box small or
+    efficient enough stays whole; pieces are cut along block edges and shrunk to the needed
+    blocks they hold, within their box. Sorted north-west first."""
     k = ACTIVE_BLOCK
     out = []
 
@@ -242,7 +247,7 @@ def cut_boxes(boxes: list[Box], needed: np.ndarray) -> list[Box]:
         c0, c1 = c0 + int(cols[0]), c0 + int(cols[-1]) + 1
         sub = needed[r0:r1, c0:c1]
         piece = Box(r0 * k, r1 * k, c0 * k, c1 * k) & box
-        if sub.mean() >= EFFICIENCY or max(sub.shape) <= CUT_BLOCKS:
+        if sub.mean() >= EFFICIENCY or 4 * piece.size <= CUT_ABOVE:
             out.append(piece)
             return
         axis = 0 if sub.shape[0] >= sub.shape[1] else 1
@@ -263,7 +268,7 @@ def cut_boxes(boxes: list[Box], needed: np.ndarray) -> list[Box]:
         r0, c0 = box.row0 // k, box.col0 // k
         r1, c1 = -(-box.row1 // k), -(-box.col1 // k)
         sub = needed[r0:r1, c0:c1]
-        if sub.mean() >= EFFICIENCY:
+        if sub.mean() >= EFFICIENCY or 4 * box.size <= CUT_ABOVE:
             out.append(box)
         else:
             cut(box, r0, r1, c0, c1)
