@@ -192,7 +192,8 @@ def test_a_script_without_a_main_guard_meshes_with_its_figures(island, tmp_path)
 
     cfg, _, _ = island
     script = tmp_path / "script.py"
-    script.write_text(f"import rasterfield\nrasterfield.mesh({str(cfg)!r}, {str(tmp_path / 'o')!r})\n"
+    out = str(tmp_path / "o")
+    script.write_text(f"import rasterfield\nrasterfield.mesh({str(cfg)!r}, {out!r})\n"
                       "print('meshed once')\n")
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
                           timeout=300)

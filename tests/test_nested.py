@@ -218,24 +218,21 @@ def test_bad_finest_is_a_clear_error_naming_the_key(tmp_path, value, match):
         load_config(path)
 
 
-def test_refine_boxes_are_disjoint_and_hold_every_flagged_cell_with_its_margin():
-    rng = np.random.default_rng(5)
-    flag = rng.random((120, 90)) > 0.997
-    boxes = refine_boxes(flag, margin=3)
-    cover = np.zeros(flag.shape, int)
-    for b in boxes:
-        cover[b.row0:b.row1, b.col0:b.col1] += 1
-    assert cover.max() == 1  # disjoint
-    rows, cols = np.nonzero(flag)
-    for r, c in zip(rows, cols):  # brute force: the margin around every flagged cell
-        assert (cover[max(0, r - 3):r + 4, max(0, c - 3):c + 4] == 1).all()
-
-
 def _cover(boxes, shape):
     cover = np.zeros(shape, int)
     for b in boxes:
         cover[b.row0:b.row1, b.col0:b.col1] += 1
     return cover
+
+
+def test_refine_boxes_are_disjoint_and_hold_every_flagged_cell_with_its_margin():
+    rng = np.random.default_rng(5)
+    flag = rng.random((120, 90)) > 0.997
+    cover = _cover(refine_boxes(flag, margin=3), flag.shape)
+    assert cover.max() == 1  # disjoint
+    rows, cols = np.nonzero(flag)
+    for r, c in zip(rows, cols):  # brute force: the margin around every flagged cell
+        assert (cover[max(0, r - 3):r + 4, max(0, c - 3):c + 4] == 1).all()
 
 
 @pytest.mark.parametrize("margin", [0, 3, 4])
