@@ -1071,9 +1071,10 @@ def table2_section(all_runs: dict) -> list[str]:
             "*Predicts*: the triangles the build's size field asks for, the sum over sea "
             "cells of cell area / (sqrt(3)/4 size^2) (an equilateral triangle of side size "
             "per sqrt(3)/4 size^2); a run predicting more than `--max-elements` is built but "
-            "not meshed. *Not nested*: the nested refinement windows of that build would not "
-            "fit in memory (its `status.json` has the message), so it was built with "
-            "`[grid] finest` = the resolution.", ""]
+            "not meshed. *Not nested*: built with `[grid] finest` = the resolution, because "
+            "its nested refinement windows would not fit in memory or, for Table 1 read as km "
+            "on the Aegean and Indonesia, take too long (`nesting_off` in paper.py; the run's "
+            "`status.json` has the reason).", ""]
     return out
 
 
