@@ -240,8 +240,9 @@ def test_a_long_diagonal_band_is_cut_into_disjoint_windows_that_hold_it_with_its
         margin, monkeypatch):
     """One merged box would hold a diagonal coast's band and the empty triangles on either side
     of it: the cut windows hold every flagged cell with its margin (brute force), each once,
-    in a small part of the box. Below CUT_ABOVE (here lowered to windows of 64 x 64 of the
-    band's cells) the box is left whole."""
+    in a small part of the box. With a halo that dwarfs the box, cutting does not pay and the
+    box stays whole, unless it is larger than CUT_ABOVE (here lowered to windows of 64 x 64 of
+    the band's cells)."""
     from scipy import ndimage
 
     rng = np.random.default_rng(7)
@@ -252,9 +253,7 @@ def test_a_long_diagonal_band_is_cut_into_disjoint_windows_that_hold_it_with_its
     for k in (-1, 0, 1):  # three cells wide: one 8-connected band
         flag[t + 20, col + k + 1] = True
     flag |= rng.random(shape) > 0.99995  # a few strays
-    whole = refine_boxes(flag, margin=margin)
-    monkeypatch.setattr(nesting, "CUT_ABOVE", 4 * 64 * 64)
-    boxes = refine_boxes(flag, margin=margin)
+    boxes = refine_boxes(flag, margin=margin)  # no halo
     cover = _cover(boxes, shape)
     assert cover.max() == 1
     needed = ndimage.binary_dilation(flag, np.ones((2 * margin + 1,) * 2, bool))
@@ -262,17 +261,21 @@ def test_a_long_diagonal_band_is_cut_into_disjoint_windows_that_hold_it_with_its
     merged = nesting.merge_boxes([nesting.Box(r, r + 1, c, c + 1).grown(margin)
                                   & nesting.Box(0, shape[0], 0, shape[1])
                                   for r, c in zip(*np.nonzero(flag))])
-    assert whole == merged  # the default CUT_ABOVE leaves a box of 1 M cells whole
     largest = max(b.size for b in merged)
     assert len(boxes) > 10 and cover.sum() < 0.2 * largest, (len(boxes), cover.sum(), largest)
+    assert refine_boxes(flag, margin=margin, halo=5000) == merged
+    monkeypatch.setattr(nesting, "CUT_ABOVE", 4 * 64 * 64)
+    forced = refine_boxes(flag, margin=margin, halo=5000)
+    assert len(forced) > len(merged)
+    assert (_cover(forced, shape)[needed] == 1).all() and _cover(forced, shape).max() == 1
 
 
-def test_a_diagonal_channel_gets_cut_windows_equal_to_a_uniform_fine_build(tmp_path,
-                                                                           monkeypatch):
+def test_a_diagonal_channel_gets_cut_windows_equal_to_a_uniform_fine_build(tmp_path):
     """A channel 90 m wide across a 20 x 12 km grid of 100 m cells, at 31 degrees: its band of
-    under-resolved cells, merged into one box, would be most of the grid. The windows are cut
-    (written to build.json, disjoint, about half the grid) and inside each the sizes are
-    those of the whole grid built at 50 m."""
+    under-resolved cells, merged into one box, would be most of the grid. The field's reach
+    (w_max = 900 m) is small beside the box, so the windows are cut (written to build.json,
+    disjoint, about half the grid) and inside each the sizes are those of the whole grid
+    built at 50 m."""
     gap, slope = 90.0, 0.6
     up = gap * (1 + slope ** 2) ** 0.5  # vertical offset of the north shore
     south = shapely.Polygon([(-30000, -30000 * slope), (30000, 30000 * slope), (30000, -30000)])
@@ -282,15 +285,14 @@ def test_a_diagonal_channel_gets_cut_windows_equal_to_a_uniform_fine_build(tmp_p
 
     def config(h, name):
         fields = [{"name": "channel", "criterion": "strait", "port": "south",
-                   "starboard": "north", "n": 6, "f_min": 0.0, "f_max": 600.0,
-                   "size_min": 0.0, "size_max": 600.0}]
+                   "starboard": "north", "n": 6, "f_min": 0.0, "f_max": 150.0,
+                   "size_min": 0.0, "size_max": 150.0}]
         return load_config(write_config(
             tmp_path / name, {"crs": CRS, "bounds": [-10000.0, -6000.0, 10000.0, 6000.0],
                               "resolution": h, "finest": 50.0},
             {"path": "coast.gpkg", "id": "name"},
             {"south": {"ids": ["south"]}, "north": {"ids": ["north"]}}, fields))
 
-    monkeypatch.setattr(nesting, "CUT_ABOVE", 4 * 32 * 32)  # windows above 64 x 64 cut
     report = build(config(100.0, "c.toml"), tmp_path / "out", plot=False)
     windows = report["nesting"]["windows"]
     assert len(windows) > 3 and {w["level"] for w in windows} == {1}

@@ -470,14 +470,11 @@ def test_islands_dropped_by_a_fixed_area_need_no_plan_round(tmp_path, client):
     assert tiled["tiles"]["rounds"] == 1
 
 
-def test_boxes_planned_from_tile_clusters_and_blocks_equal_refine_boxes_of_the_whole_flag(
-        monkeypatch):
-    from rasterfield import nesting
+def test_boxes_planned_from_tile_clusters_and_blocks_equal_refine_boxes_of_the_whole_flag():
     from rasterfield.nesting import (ACTIVE_BLOCK, MARGIN, cut_boxes, gather, merge_boxes,
                                      needed_blocks, refine_boxes)
     from rasterfield.tiles import _clusters
 
-    monkeypatch.setattr(nesting, "CUT_ABOVE", 4 * 32 * 32)  # so that these small boxes are cut
 
     rng = np.random.default_rng(0)
     grid = Grid(0.0, 1000.0, 1.0, (190, 230), "EPSG:32634")
@@ -500,6 +497,7 @@ def test_boxes_planned_from_tile_clusters_and_blocks_equal_refine_boxes_of_the_w
         merged = merge_boxes([b.grown(MARGIN) & grid.box for b in clusters])
         got = cut_boxes(merged, needed)
         assert got == refine_boxes(flag), trial
+        assert cut_boxes(merged, needed, 6) == refine_boxes(flag, halo=6), trial
         cuts += len(got) > len(merged)
     assert cuts >= 10
 

@@ -156,9 +156,14 @@ def halo_cells(config: Config, grid: Grid) -> int:
     largest scale factor over the grid, one cell more; 0 without ``[coastlines]``."""
     if config.coastlines is None:
         return 0
-    reach = max(f.cutoff for f in config.fields) if config.grid.halo is None \
-        else config.grid.halo
+    reach = reach_of(config)
     return math.ceil(reach * scale_max(grid) / grid.resolution) + 1 if reach > 0 else 0
+
+
+def reach_of(config: Config) -> float:
+    """The largest reach of any field (true length), or ``[grid] halo``."""
+    return max(f.cutoff for f in config.fields) if config.grid.halo is None \
+        else config.grid.halo
 
 
 def read_config_coastlines(config: Config, grid: Grid, work: Grid) -> Coastlines:

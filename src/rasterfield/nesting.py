@@ -28,6 +28,7 @@ finer levels' minima, graded outwards at its own cell size.
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from dataclasses import dataclass
 
@@ -122,11 +123,12 @@ def _active_in(active: np.ndarray, box: Box, block: int = ACTIVE_BLOCK) -> bool:
                        box.col0 // block:-(-box.col1 // block)].any())
 
 
-def refine_boxes(flag: np.ndarray, margin: int = MARGIN) -> list[Box]:
+def refine_boxes(flag: np.ndarray, margin: int = MARGIN, halo: int = 0) -> list[Box]:
     """Disjoint rectangles holding every flagged cell with ``margin`` cells around it, clipped to
     the grid, sorted north-west first: 8-connected clusters of flagged cells, each boxed and
     grown, boxes that overlap or touch merged until none do (:func:`merge_boxes`), and merged
-    boxes mostly empty cut (:func:`cut_boxes`). In the cells of ``flag``'s grid."""
+    boxes mostly empty cut where it pays (:func:`cut_boxes`, ``halo``: the fields' reach).
+    In the cells of ``flag``'s grid."""
     from scipy import ndimage
 
     if not flag.any():
@@ -137,7 +139,7 @@ def refine_boxes(flag: np.ndarray, margin: int = MARGIN) -> list[Box]:
                 & Box(0, ny, 0, nx) for s in ndimage.find_objects(labels)]
     needed = np.zeros((-(-ny // ACTIVE_BLOCK), -(-nx // ACTIVE_BLOCK)), bool)
     gather(needed, needed_blocks(flag, margin))
-    return cut_boxes(merge_boxes(clusters), needed)
+    return cut_boxes(merge_boxes(clusters), needed, halo)
 
 
 def merge_boxes(boxes) -> list[Box]:
@@ -213,43 +215,53 @@ def gather(blocks: np.ndarray, part: tuple[int, int, np.ndarray]) -> None:
 
 
 EFFICIENCY = 0.5
-"""A merged window larger than :data:`CUT_ABOVE` is cut in two while fewer than this share of
-its blocks hold a cell it must refine (:func:`needed_blocks`): the under-resolved band along a
-long coast, merged into one box, would otherwise also cover the land and open sea on either
-side (Table 1's ramps read as km asked the Aegean for one window of 21862 x 21936 cells at
-31.25 m, 34 GiB). Berger & Rigoutsos (1991) cut so: at a hole in the blocks' signature, else at
-the middle of the longer side."""
+"""A merged window is cut in two while fewer than this share of its blocks hold a cell it must
+refine (:func:`needed_blocks`), and cutting pays (:func:`cut_boxes`): the under-resolved band
+along a long coast, merged into one box, would otherwise also cover the land and open sea on
+either side. Berger & Rigoutsos (1991) cut so: at a hole in the blocks' signature, else at the
+middle of the longer side."""
 CUT_ABOVE = 2 ** 26
-"""A window of at most this many cells (its own, half the parent's size) is not cut: it pays
-its source-bounded halo once, and its arrays fit in about 2 GiB (32 B/cell). Cut into small
-pieces, each pays a halo reaching the shores its fields need: the printed-deg Indonesia's
-largest window (18.8 M cells, 3.5 s) took over 10 min as hundreds of pieces, and the printed-km
-Aegean's 4,063 pieces were not done in 11 min."""
+"""A window of more than this many cells (its own, half the parent's size), mostly empty, is
+cut whatever its halo: as one window its arrays would take more than about 2 GiB (32 B/cell;
+Table 1's ramps read as km asked the Aegean for one of 21862 x 21936 cells at 31.25 m,
+34 GiB)."""
 
 
-def cut_boxes(boxes: list[Box], needed: np.ndarray) -> list[Box]:
-    """``boxes`` (:func:`merge_boxes`'s, in cells of a grid) cut into disjoint pieces while a
-    piece's window (4 of its cells to each of the grid's) is larger than :data:`CUT_ABOVE` and
-    less than :data:`EFFICIENCY` of its blocks are ``needed`` (the grid's
-    :func:`needed_blocks`): every needed cell of a box stays in one piece. A box small or
-    efficient enough stays whole; pieces are cut along block edges and shrunk to the needed
-    blocks they hold, within their box. Sorted north-west first."""
+def cut_boxes(boxes: list[Box], needed: np.ndarray, halo: int = 0) -> list[Box]:
+    """``boxes`` (:func:`merge_boxes`'s, in cells of a grid) cut into disjoint pieces, every
+    needed cell of a box (``needed``: the grid's :func:`needed_blocks`) in one piece. A piece
+    in which fewer than :data:`EFFICIENCY` of the blocks are needed is cut in two when its
+    window is larger than :data:`CUT_ABOVE`, or when the two halves, each grown by ``halo``
+    (cells of this grid: the reach of the fields, which bounds the source-bounded halo of a
+    window's arrays) on every side, hold fewer cells than the piece so grown: a field that
+    needs the far shore of a wide strait makes every small window pay that shore, so its
+    windows stay whole (printed-deg Indonesia's 18.8 M-cell window, 3.5 s whole, ran over
+    10 min cut into hundreds of pieces), while a field that needs only the coast beside it
+    gets windows that follow the coast. Pieces are cut along block edges and shrunk to the
+    needed blocks they hold, within their box; a box never cut is returned as it is. Sorted
+    north-west first."""
     k = ACTIVE_BLOCK
     out = []
 
-    def cut(box: Box, r0, r1, c0, c1):
-        """The piece of ``box`` in the blocks ``r0:r1, c0:c1``."""
+    def shrunk(r0, r1, c0, c1):
+        """The blocks ``r0:r1, c0:c1`` shrunk to those holding needed ones (None: none)."""
         sub = needed[r0:r1, c0:c1]
         rows, cols = np.flatnonzero(sub.any(axis=1)), np.flatnonzero(sub.any(axis=0))
         if not rows.size:
-            return
-        r0, r1 = r0 + int(rows[0]), r0 + int(rows[-1]) + 1
-        c0, c1 = c0 + int(cols[0]), c0 + int(cols[-1]) + 1
+            return None
+        return (r0 + int(rows[0]), r0 + int(rows[-1]) + 1,
+                c0 + int(cols[0]), c0 + int(cols[-1]) + 1)
+
+    def grown(box: Box, blocks) -> int:
+        """Cells of the piece of ``box`` in ``blocks``, grown by ``halo``."""
+        r0, r1, c0, c1 = blocks
+        rows, cols = (Box(r0 * k, r1 * k, c0 * k, c1 * k) & box).shape
+        return (rows + 2 * halo) * (cols + 2 * halo)
+
+    def halves(blocks):
+        """Where to cut ``blocks``: the two halves' blocks."""
+        r0, r1, c0, c1 = blocks
         sub = needed[r0:r1, c0:c1]
-        piece = Box(r0 * k, r1 * k, c0 * k, c1 * k) & box
-        if sub.mean() >= EFFICIENCY or 4 * piece.size <= CUT_ABOVE:
-            out.append(piece)
-            return
         axis = 0 if sub.shape[0] >= sub.shape[1] else 1
         holes = [np.flatnonzero(~sub.any(axis=1 - a)) for a in (0, 1)]
         if holes[0].size or holes[1].size:  # a row or column of blocks nothing needs
@@ -258,21 +270,36 @@ def cut_boxes(boxes: list[Box], needed: np.ndarray) -> list[Box]:
         else:
             at = sub.shape[axis] // 2
         if axis == 0:
-            cut(box, r0, r0 + at, c0, c1)
-            cut(box, r0 + at, r1, c0, c1)
+            return (r0, r0 + at, c0, c1), (r0 + at, r1, c0, c1)
+        return (r0, r1, c0, c0 + at), (r0, r1, c0 + at, c1)
+
+    def cut(box: Box, blocks, whole: bool):
+        r0, r1, c0, c1 = blocks
+        piece = box if whole else Box(r0 * k, r1 * k, c0 * k, c1 * k) & box
+        sub = needed[r0:r1, c0:c1]
+        parts = [b for b in map(lambda h: shrunk(*h), halves(blocks)) if b is not None] \
+            if sub.mean() < EFFICIENCY and max(sub.shape) > 1 else []
+        if parts and (4 * piece.size > CUT_ABOVE
+                      or sum(grown(box, b) for b in parts) < grown(box, blocks)):
+            for b in parts:
+                cut(box, b, False)
         else:
-            cut(box, r0, r1, c0, c0 + at)
-            cut(box, r0, r1, c0 + at, c1)
+            out.append(piece)
 
     for box in boxes:
-        r0, c0 = box.row0 // k, box.col0 // k
-        r1, c1 = -(-box.row1 // k), -(-box.col1 // k)
-        sub = needed[r0:r1, c0:c1]
-        if sub.mean() >= EFFICIENCY or 4 * box.size <= CUT_ABOVE:
-            out.append(box)
-        else:
-            cut(box, r0, r1, c0, c1)
+        blocks = shrunk(box.row0 // k, -(-box.row1 // k), box.col0 // k, -(-box.col1 // k))
+        if blocks is not None:
+            cut(box, blocks, True)
     return sorted(out, key=lambda b: (b.row0, b.col0))
+
+
+def reach_cells(config, resolution: float) -> int:
+    """The fields' largest reach (:func:`rasterfield.inputs.reach_of`) in cells of
+    ``resolution``: what :func:`cut_boxes` grows a window by to weigh its halo. The same for a
+    tiled build's tasks as for one process (no tile's scale factor)."""
+    from rasterfield.inputs import reach_of
+
+    return math.ceil(reach_of(config) / resolution) if config.coastlines is not None else 0
 
 
 def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float,
@@ -310,7 +337,8 @@ def refine(inputs, flag: np.ndarray, active: dict, timings, finest: float,
             # a field saturated all over the window at this level is left out of it (the
             # window's arrays would otherwise reach as far as its reach, for nothing)
             planned = [(box, [name for name, a in active.items() if _active_in(a, box)])
-                       for box in refine_boxes(flag)]
+                       for box in refine_boxes(flag,
+                                               halo=reach_cells(inputs.config, grid.resolution))]
         for box, only in planned:
             with timings.stage(f"nested level {level + 1}"):
                 sub = nested_inputs(inputs, grid, box, only)

@@ -838,10 +838,10 @@ def _first_level(config: Config, grid: Grid, side: int, plan: _Plan) -> list[Win
     from a round's clusters and active blocks, each owned by the tile holding its north-west
     cell."""
     from rasterfield.nesting import ACTIVE_BLOCK as k
-    from rasterfield.nesting import MARGIN, cut_boxes, merge_boxes
+    from rasterfield.nesting import MARGIN, cut_boxes, merge_boxes, reach_cells
 
     merged = cut_boxes(merge_boxes([b.grown(MARGIN) & grid.box for b in plan.clusters]),
-                       plan.needed)
+                       plan.needed, reach_cells(config, grid.resolution))
     out = []
     for i, b in enumerate(merged):
         only = tuple(fc.name for fc in config.fields if plan.active[fc.name][
