@@ -277,8 +277,9 @@ def cut_boxes(boxes: list[Box], needed: np.ndarray, halo: int = 0) -> list[Box]:
         r0, r1, c0, c1 = blocks
         piece = box if whole else Box(r0 * k, r1 * k, c0 * k, c1 * k) & box
         sub = needed[r0:r1, c0:c1]
-        parts = [b for b in map(lambda h: shrunk(*h), halves(blocks)) if b is not None] \
-            if sub.mean() < EFFICIENCY and max(sub.shape) > 1 else []
+        parts = []
+        if sub.mean() < EFFICIENCY and max(sub.shape) > 1:
+            parts = [b for b in (shrunk(*h) for h in halves(blocks)) if b is not None]
         if parts and (4 * piece.size > CUT_ABOVE
                       or sum(grown(box, b) for b in parts) < grown(box, blocks)):
             for b in parts:
