@@ -172,10 +172,9 @@ NOT_NESTED = ("aegean", "indonesia")
 triangles, far above --max-elements, so they are not meshed either way): see
 :data:`NOT_NESTED_WHY`."""
 NOT_NESTED_WHY = ("Table 1 read as km asks for sizes of metres along every coast: nested, the "
-                  "Aegean at N = 5 was not done after 8 min (44 windows on 5 levels, peak "
-                  "14 GiB); with its windows cut into small pieces, not after 11 min either "
-                  "(4,063 windows, 2.2 GiB: a window at 15.6 m pays up to 0.9 s for its "
-                  "strait field's far shore)")
+                  "Aegean at N = 5 computes 111 windows on 5 levels in 9 min at a peak of "
+                  "14.3 GiB (every window pays for the far shore of a strait whose cut-off "
+                  "reaches tens of km)")
 
 
 def nesting_off(domain: Domain, params: str) -> str | None:
