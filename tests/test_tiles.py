@@ -471,9 +471,8 @@ def test_islands_dropped_by_a_fixed_area_need_no_plan_round(tmp_path, client):
 
 
 def test_boxes_planned_from_tile_clusters_and_blocks_equal_refine_boxes_of_the_whole_flag():
-    from rasterfield.nesting import (ACTIVE_BLOCK, MARGIN, cut_boxes, gather, merge_boxes,
-                                     needed_blocks, refine_boxes)
-    from rasterfield.tiles import _clusters
+    from rasterfield.nesting import (ACTIVE_BLOCK, MARGIN, clusters, cut_boxes, gather,
+                                     merge_boxes, needed_blocks, refine_boxes)
 
 
     rng = np.random.default_rng(0)
@@ -490,11 +489,12 @@ def test_boxes_planned_from_tile_clusters_and_blocks_equal_refine_boxes_of_the_w
             flag[t, (t * 1.1).astype(int) % grid.nx] = True
         side = int(rng.integers(5, 40))
         tiles = tile_boxes(grid, side)
-        clusters = [b for t in tiles for b in _clusters(flag[grid.box.slices(t)], t)]
+        pieces = [b for t in tiles
+                  for b in clusters(flag[grid.box.slices(t)], t.row0, t.col0)]
         needed = np.zeros((-(-grid.ny // ACTIVE_BLOCK), -(-grid.nx // ACTIVE_BLOCK)), bool)
         for t in tiles:
             gather(needed, needed_blocks(flag[grid.box.slices(t)], MARGIN, t.row0, t.col0))
-        merged = merge_boxes([b.grown(MARGIN) & grid.box for b in clusters])
+        merged = merge_boxes([b.grown(MARGIN) & grid.box for b in pieces])
         got = cut_boxes(merged, needed)
         assert got == refine_boxes(flag), trial
         assert cut_boxes(merged, needed, 6) == refine_boxes(flag, halo=6), trial

@@ -129,17 +129,25 @@ def refine_boxes(flag: np.ndarray, margin: int = MARGIN, halo: int = 0) -> list[
     grown, boxes that overlap or touch merged until none do (:func:`merge_boxes`), and merged
     boxes mostly empty cut where it pays (:func:`cut_boxes`, ``halo``: the fields' reach).
     In the cells of ``flag``'s grid."""
+    if not flag.any():
+        return []
+    ny, nx = flag.shape
+    grown = [b.grown(margin) & Box(0, ny, 0, nx) for b in clusters(flag)]
+    needed = np.zeros((-(-ny // ACTIVE_BLOCK), -(-nx // ACTIVE_BLOCK)), bool)
+    gather(needed, needed_blocks(flag, margin))
+    return cut_boxes(merge_boxes(grown), needed, halo)
+
+
+def clusters(flag: np.ndarray, row0: int = 0, col0: int = 0) -> list[Box]:
+    """The boxes of the 8-connected clusters of ``flag``, whose cells start at ``(row0, col0)``
+    of the grid (a tile's, :mod:`rasterfield.tiles`), in the grid's cells."""
     from scipy import ndimage
 
     if not flag.any():
         return []
-    ny, nx = flag.shape
     labels, _ = ndimage.label(flag, structure=np.ones((3, 3), bool))
-    clusters = [Box(s[0].start, s[0].stop, s[1].start, s[1].stop).grown(margin)
-                & Box(0, ny, 0, nx) for s in ndimage.find_objects(labels)]
-    needed = np.zeros((-(-ny // ACTIVE_BLOCK), -(-nx // ACTIVE_BLOCK)), bool)
-    gather(needed, needed_blocks(flag, margin))
-    return cut_boxes(merge_boxes(clusters), needed, halo)
+    return [Box(s[0].start + row0, s[0].stop + row0, s[1].start + col0, s[1].stop + col0)
+            for s in ndimage.find_objects(labels)]
 
 
 def merge_boxes(boxes) -> list[Box]:

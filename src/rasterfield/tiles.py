@@ -337,7 +337,7 @@ def _compute(task: TileTask, grid: Grid) -> dict:
     # with windows, the gradation is applied across the levels once they are all known
     level = level_size(inputs, Timings(), floor_of(config, inputs.grid), sink=sink,
                        grade=not task.windows)
-    out = {"smallest": None, "clusters": _clusters(flag, tile) if task.nest else [],
+    out = {"smallest": None, "clusters": nesting.clusters(flag, tile.row0, tile.col0) if task.nest else [],
            "needed": nesting.needed_blocks(flag, nesting.MARGIN, tile.row0, tile.col0)
            if task.nest else None,
            "active": active, "windows": [], "cells": base.size,
@@ -403,17 +403,6 @@ def _smallest(size: np.ndarray, box: Box, grid: Grid, x, y, candidate):
     smallest = np.full(ids.size, np.inf)
     np.minimum.at(smallest, at, values)
     return ids, smallest
-
-
-def _clusters(flag: np.ndarray, tile: Box) -> list[Box]:
-    """The boxes (whole grid's cells) of the 8-connected clusters of ``flag`` (the tile's)."""
-    from scipy import ndimage
-
-    if not flag.any():
-        return []
-    labels, _ = ndimage.label(flag, structure=np.ones((3, 3), bool))
-    return [Box(s[0].start + tile.row0, s[0].stop + tile.row0, s[1].start + tile.col0,
-                s[1].stop + tile.col0) for s in ndimage.find_objects(labels)]
 
 
 def _owned(task: TileTask, windows: list) -> list[dict]:
