@@ -4,9 +4,9 @@
 runs, size.png is drawn while gmsh meshes and mesh.png while the report is computed. On a
 thread the drawing (Python-heavy) would hold the GIL against the build and the report (measured
 on the base scene of ``benchmarks/bench_mesh_peer.py``: 3.9 s in line, 5.3 s with a drawing
-thread, 3.1-3.6 s with this process). A plain child process, not :mod:`multiprocessing`: a spawned
-worker imports the caller's main module again, which re-runs a user's script that has no
-``if __name__ == "__main__"`` guard.
+thread, 3.1-3.6 s with this process). A plain child process, not :mod:`multiprocessing`: a
+spawned worker imports the caller's main module again, which re-runs a user's script that has
+no ``if __name__ == "__main__"`` guard.
 
 Jobs are ``(function, args, kwargs)`` pickled to the child's stdin, in order; the child answers
 each with its wall time or the exception it raised. A thread here sends them and reads the
