@@ -104,6 +104,7 @@ def child(kind, cfg, out):
 def _threshold(cfg, out):
     from rasterfield.config import load_config
     from rasterfield.geometry import sea_geometry
+    from rasterfield.grid import bilinear
     from rasterfield.gmsh_driver import mesh_sea
     from rasterfield.inputs import prepare
     from rasterfield.io.geotiff import read_geotiff
@@ -120,7 +121,8 @@ def _threshold(cfg, out):
                     timings=timings, proximity=config.fields[0])
     return {"stages": timings.stages, "total_s": time.perf_counter() - t0,
             "triangles": len(mesh.triangles), "peak": peak_memory(),
-            "conformity": size_conformity(mesh.xy, mesh.edges(), size, grid)["median"],
+            "conformity": size_conformity(mesh.xy, mesh.edges(),
+                                           lambda x, y: bilinear(size, grid, x, y))["median"],
             "quality": float(mesh.quality.mean())}
 
 

@@ -7,11 +7,10 @@ import json
 from importlib import resources
 from pathlib import Path
 
-import gmsh
 import numpy as np
 import pytest
 import shapely
-from conftest import write_coast, write_config
+from conftest import read_msh, write_coast, write_config
 from scipy import sparse
 from scipy.sparse import csgraph
 
@@ -25,28 +24,6 @@ from rasterfield.mesh_report import (MeshError, _coast_nodes, _cut_reason, _grap
 from rasterfield.meshing import run_mesh
 
 CRS = "EPSG:32634"
-
-
-def read_msh(path):
-    """Nodes (n, 2), triangles (m, 3) and physical group name -> element count, read back."""
-    gmsh.initialize(readConfigFiles=False, interruptible=False)
-    try:
-        gmsh.option.setNumber("General.Terminal", 0)
-        gmsh.open(str(path))
-        tags, coords, _ = gmsh.model.mesh.getNodes()
-        lookup = np.zeros(int(tags.max()) + 1, np.int64)
-        lookup[tags.astype(np.int64)] = np.arange(len(tags))
-        _, tri = gmsh.model.mesh.getElementsByType(2)
-        groups = {}
-        for dim, tag in gmsh.model.getPhysicalGroups():
-            count = 0
-            for entity in gmsh.model.getEntitiesForPhysicalGroup(dim, tag):
-                count += sum(len(t) for t in gmsh.model.mesh.getElements(dim, entity)[1])
-            groups[gmsh.model.getPhysicalName(dim, tag)] = count
-        return (coords.reshape(-1, 3)[:, :2], lookup[tri.astype(np.int64)].reshape(-1, 3),
-                groups)
-    finally:
-        gmsh.finalize()
 
 
 def unique_edges(tri):

@@ -9,9 +9,9 @@ from importlib import resources
 import numpy as np
 import pytest
 import shapely
-from conftest import write_coast, write_config
+from conftest import read_msh, write_coast, write_config
 
-from rasterfield.coastclean import coast_moved, remove_thin_features
+from rasterfield.coastclean import CAP_GRADE, LandCaps, coast_moved, remove_thin_features
 from rasterfield.coastlines import _as_coastlines
 from rasterfield.meshing import run_mesh
 from rasterfield.quality import triangle_angles
@@ -351,3 +351,77 @@ def test_a_feature_reaching_past_its_band_window_is_treated_whole_in_a_grown_win
     assert sea.area - gone.area == pytest.approx(inlet, rel=0.02)
     assert [f["kind"] for f in found if f["removed"]] == ["water"]
     assert shapely.box(4980, 1000, 5020, 5000).intersection(gone).area < 0.01 * inlet
+
+
+STRAIT_ISLE = shapely.box(5500, 2150, 6500, 2800)   # 150 m off the mainland's coast
+
+
+def _member_scene():
+    main = shapely.union_all([shapely.box(-1000, -1000, 11000, 2000), SPIKE, CAPE])
+    return [main, STRAIT_ISLE]
+
+
+def test_thin_land_of_a_set_member_is_kept_with_a_size_cap_at_its_width():
+    land = _member_scene()
+    coasts = _as_coastlines(np.array(land, dtype=object), ["main", "isle"], "test")
+
+    def size(x, y):
+        # S, and w / n = 30 m in the 150 m gap between the mainland and the island
+        gap = (np.asarray(x) >= 5500) & (np.asarray(x) <= 6500) & (np.asarray(y) <= 2150)
+        return np.where(gap, 30.0, S)
+
+    sides = [(np.array([0]), np.array([1]), 30.0)]
+    # not a set member: the 40 m spike is thinner than its size (200 m) and goes
+    gone, found = remove_thin_features(sea_of(land), size, DOMAIN, coasts)
+    assert shapely.intersection(gone, SPIKE.buffer(-1)).area == pytest.approx(
+        SPIKE.buffer(-1).area)
+    assert not [f for f in found if f["kind"] == "member_land"]
+    # the mainland is a strait's side: its spike stays land, its cape's tip is still cut
+    sea, found = remove_thin_features(sea_of(land), size, DOMAIN, coasts, straits=sides)
+    assert shapely.intersection(sea, SPIKE.buffer(-1)).area == 0
+    assert shapely.intersection(sea, shapely.box(7900, 4650, 8100, 5000)).area == pytest.approx(
+        200 * 350)
+    kept = [f for f in found if f["kind"] == "member_land"]
+    assert kept and all(not f["removed"] and f["names"] == ["main"] for f in kept)
+    assert min(f["width"] for f in kept) == pytest.approx(40.0, rel=0.1)
+    # the cap: the width at the spike's coast, growing by CAP_GRADE with the distance to it
+    caps = LandCaps(found)
+    w = caps.widths[0]
+    x = np.array([2020.0, 2020.0 + 300.0, 2000.0, 9000.0])
+    y = np.array([3000.0, 3000.0, 3500.0 + 100.0, 9000.0])
+    expected = w + CAP_GRADE * np.array([0.0, 300.0, 100.0,
+                                         np.hypot(9000 - 2020, 9000 - 3500)])
+    assert caps.at(x, y) == pytest.approx(expected, abs=2.0)
+    # land thinner than the smallest size on the coast is removed as before
+    _, coarse = remove_thin_features(sea_of(land), size_at(S), DOMAIN, coasts,
+                                     straits=[(np.array([0]), np.array([1]), S)])
+    assert not [f for f in coarse if f["kind"] == "member_land"]
+
+
+def test_thin_land_of_a_strait_side_is_meshed_at_its_width_without_slivers(tmp_path):
+    write_coast(tmp_path / "coast.gpkg", _member_scene(), ["main", "isle"])
+    cfg = write_config(
+        tmp_path / "member.toml", {"crs": CRS, "bounds": list(DOMAIN), "resolution": 50.0},
+        {"path": "coast.gpkg", "id": "name"},
+        sets={"main": {"ids": ["main"]}, "isle": {"ids": ["isle"]}},
+        fields=[{"name": "coast", "criterion": "proximity", "f_min": 0.0, "f_max": 5000.0,
+                 "size_min": S, "size_max": 1000.0},
+                {"name": "strait", "criterion": "strait", "port": "main", "starboard": "isle",
+                 "n": 5, "f_min": 0.0, "f_max": 5000.0, "size_min": 0.0, "size_max": 1000.0}])
+    report = run_mesh(cfg, tmp_path / "out")
+    assert report["slivers"]["optimised"]["below"] == 0
+    assert report["quality_gamma"]["min"] >= 0.3
+    thin = report["geometry"]["thin_features"]
+    assert thin["member_land_left"] >= 1 and thin["size_caps"]
+    xy, triangles = read_msh(tmp_path / "out" / "mesh.msh")[:2]
+    # the spike is in the mesh: nodes along its tip and its sides, none inside it
+    on_tip = (np.abs(xy[:, 1] - 3500) < 1.0) & (np.abs(xy[:, 0] - 2000) <= 20.5)
+    assert on_tip.sum() >= 1
+    inside = shapely.contains_xy(SPIKE.buffer(-1.0), xy[:, 0], xy[:, 1])
+    assert not inside.any()
+    # edges beside it follow the cap (40 m at its coast), not the 200 m of the coast field
+    a, b = xy[triangles[:, 0]], xy[triangles[:, 1]]
+    mid = (a + b) / 2
+    near = shapely.dwithin(SPIKE, shapely.points(mid), 10.0)
+    assert near.sum() > 50
+    assert np.median(np.hypot(*(b - a)[near].T)) < 60.0

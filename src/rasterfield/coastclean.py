@@ -26,7 +26,14 @@ candidate, and it is removed only when
   size_min of 100 m). Where the size is larger the field does not refine there (beyond its
   cut-off, Sec. 3.5), and a gap of 70 m under a size of 10 km (GSHHS c, Sunda Strait) goes;
 - it is not a neck of land (a part that the closing cuts in two or more places): removing it
-  would open a channel through the land. Such necks are counted and left.
+  would open a channel through the land. Such necks are counted and left;
+- it is not thin land of a set member (a spit, a thin island of a strait's side or a group):
+  the field measures its strait from that shore, so peeling it away leaves the strait without
+  its shore in the mesh (a spit 22 m wide and 1.5 km long of the Icarian group, GSHHS i, under
+  sizes of 40-80 m). It is kept, and the size near it capped at its width (:class:`LandCaps`),
+  so that the mesh resolves it. Corners the closing cuts (at most about 3 r long, against
+  12-85 r for the thin land found on the paper's domains) and land thinner than the smallest
+  size on the coast go as before.
 
 Everywhere else the coast comes back as it was, to the buffer's own rounding (GEOS simplifies
 its input by 1% of the radius), so the coast outside removed features moves by the coarsening
@@ -116,6 +123,13 @@ REGROW = 3
 """Times a treatment in a window is done again around the features that reach its edge
 (:func:`_treat`)."""
 
+THIN_EXTENT = 6.0
+"""A set member's land part reaching farther than this times the radius from the coast is thin
+land (kept, :class:`LandCaps`), not a corner the closing cuts."""
+
+CAP_GRADE = 0.3
+"""Around kept thin land the size is at most its width plus this times the distance to it."""
+
 HAIRLINE_RADII = (0.01, 0.1)
 """Radii below the first (half the smallest size on the coast), as fractions of it. A feature
 thinner than 2 NOISE times a radius is taken for rounding at that radius, so without them a
@@ -176,7 +190,9 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
                float(np.max(coast_size)) / 2 * (1 - RADIUS_SLACK))
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
     ladder = np.append(lo * RADIUS_STEP ** np.arange(steps), top)
-    args = (mitre, box, size_at, tree, protected, coastlines)
+    # thin land of set members is kept down to the smallest size the field asks on the coast
+    members = (set().union(*(a | b for a, b, _ in protected)), float(np.min(coast_size)))
+    args = (mitre, box, size_at, tree, protected, members, coastlines)
     for i, base in enumerate(ladder):
         # Radius r treats the coast where it is the largest radius below half the size, up to
         # BAND_SPAN steps more, and the sea around it (most of the coast has one size, and a
@@ -234,8 +250,8 @@ def _around(features, r):
     return shapely.union_all(shapely.box(x - d, y - d, x + d, y + d))
 
 
-def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, window=None,
-           hairline=False, regrow=REGROW):
+def _treat(sea, r, kind, mitre, box, size_at, tree, protected, members, coastlines,
+           window=None, hairline=False, regrow=REGROW):
     """One opening (``kind="water"``) or closing (``"land"``) of radius r, applied where allowed;
     ``window``: only features inside it (a polygon; None: everywhere); ``hairline``: one of
     the HAIRLINE_RADII, where necks are not looked for (the radii above find them).
@@ -301,11 +317,11 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines, windo
             "size": float(s), "radius": r, "removed": False, "names": []}
            for part, p, s in zip(parts[bogus], rep[bogus], smallest[bogus])]
     parts, rep, smallest = parts[~bogus], rep[~bogus], smallest[~bogus]
-    sea, out = _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, coastlines,
-                      edge_tree, out)
+    sea, out = _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, members,
+                      coastlines, edge_tree, out)
     if again is not None:
-        sea, more = _treat(sea, r, kind, mitre, box, size_at, tree, protected, coastlines,
-                           window=again, hairline=hairline, regrow=regrow - 1)
+        sea, more = _treat(sea, r, kind, mitre, box, size_at, tree, protected, members,
+                           coastlines, window=again, hairline=hairline, regrow=regrow - 1)
         out += more
     return sea, out
 
@@ -320,10 +336,11 @@ def _grown(parts, r):
     return shapely.union_all(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
 
 
-def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, coastlines, edge_tree,
-           out):
-    """Remove the parts that are features (not a strait's water, not a neck of land) from the
-    sea; returns the sea and ``out`` with a record of each."""
+def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, members, coastlines,
+           edge_tree, out):
+    """Remove the parts that are features (not a strait's water, not a neck of land, not thin
+    land of a set member: ``members`` is the set of their positions and the smallest width
+    kept) from the sea; returns the sea and ``out`` with a record of each."""
     accept = []
     for part, p, s, (on_coast, ring_xy), touched in zip(
             parts, rep, smallest, _old_coast(parts, edge_tree, r), _touched(parts, tree, r)):
@@ -332,11 +349,18 @@ def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, coastlines,
         cuts = _runs(~on_coast)
         # a neck of land is cut twice: removing it would open a channel through the land
         neck = kind == "land" and cuts >= 2
+        extent = _extent(ring_xy, on_coast, p)
+        width = part.area / extent if extent > 0 else 0.0
+        member = (kind == "land" and not neck and bool(touched & members[0])
+                  and extent > THIN_EXTENT * r and width >= members[1])
         names = sorted(coastlines.ids[k] for k in touched) if coastlines is not None else []
-        out.append({"kind": "neck" if neck else kind, "x": p.x, "y": p.y,
-                    "area": part.area, "extent": _extent(ring_xy, on_coast, p), "size": float(s),
-                    "radius": r, "removed": not neck, "names": names})
-        if not neck:
+        record = {"kind": "neck" if neck else "member_land" if member else kind, "x": p.x,
+                  "y": p.y, "area": part.area, "extent": extent, "size": float(s), "radius": r,
+                  "removed": not (neck or member), "names": names}
+        if member:
+            record.update(width=width, points=ring_xy[on_coast])
+        out.append(record)
+        if record["removed"]:
             accept.append(part)
     if not accept:
         return sea, out
@@ -588,3 +612,48 @@ def _segments(lines) -> np.ndarray:
     xy, part = shapely.get_coordinates(shapely.get_parts(lines), return_index=True)
     same = part[:-1] == part[1:]
     return shapely.linestrings(np.stack([xy[:-1][same], xy[1:][same]], axis=1))
+
+
+class LandCaps:
+    """Size caps around the thin land of set members that :func:`remove_thin_features` kept
+    (its ``"member_land"`` records): the size is at most w + CAP_GRADE d, d the distance to the
+    coast of a kept part of width w, so that the mesh resolves the land it keeps. The parts are
+    taken in classes of widths RADIUS_STEP apart, each capped at its narrowest width (gmsh: one
+    Distance and one Threshold field per class, :func:`rasterfield.gmsh_driver.mesh_sea`)."""
+
+    def __init__(self, found):
+        kept = [f for f in found if f["kind"] == "member_land"]
+        by_class = {}
+        for f in kept:
+            by_class.setdefault(math.floor(math.log(f["width"]) / math.log(RADIUS_STEP)),
+                                []).append(f)
+        self.widths = [min(f["width"] for f in fs) for _, fs in sorted(by_class.items())]
+        self.points = [np.unique(np.vstack([f["points"] for f in fs]), axis=0)
+                       for _, fs in sorted(by_class.items())]
+        self._trees = None
+
+    def __bool__(self) -> bool:
+        return bool(self.widths)
+
+    def at(self, x, y) -> np.ndarray:
+        """The cap at points (arrays of equal shape; inf where there is none)."""
+        from scipy.spatial import cKDTree
+
+        if self._trees is None:
+            self._trees = [cKDTree(p) for p in self.points]
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        xy = np.column_stack([x.ravel(), y.ravel()])
+        cap = np.full(len(xy), np.inf)
+        for w, tree in zip(self.widths, self._trees):
+            np.minimum(cap, w + CAP_GRADE * tree.query(xy)[0], out=cap)
+        return cap.reshape(x.shape)
+
+    def capped(self, size_at):
+        """``size_at`` with the caps applied (itself when there are none)."""
+        if not self:
+            return size_at
+        return lambda x, y: np.minimum(size_at(x, y), self.at(x, y))
+
+    def summary(self) -> list[dict]:
+        """JSON-ready: width and points of each class."""
+        return [{"width": w, "points": len(p)} for w, p in zip(self.widths, self.points)]

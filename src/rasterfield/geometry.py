@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from rasterfield.coastclean import CORNER_ANGLE, coast_moved, remove_thin_features
+from rasterfield.coastclean import CORNER_ANGLE, LandCaps, coast_moved, remove_thin_features
 from rasterfield.grid import Grid, bilinear
 
 ISLAND_FACTOR = 4.0
@@ -101,8 +101,10 @@ class SeaGeometry:
         Corners sharper than this (degrees) were cut and features thinner than the local size
         removed; None: no such treatment.
     removed : list of dict
-        The features removed (and necks of land left), largest first, see
-        :func:`rasterfield.coastclean.remove_thin_features`.
+        The features removed (and necks of land and thin land of set members left), largest
+        first, see :func:`rasterfield.coastclean.remove_thin_features`.
+    caps : LandCaps
+        The size caps around the thin land of set members kept (gmsh meshes with them).
     moved : dict
         How far the meshed coast lies from the coast as read, outside removed features and
         dropped islands, see :func:`rasterfield.coastclean.coast_moved`.
@@ -120,6 +122,7 @@ class SeaGeometry:
     corner_angle: float | None = CORNER_ANGLE
     removed: list[dict] = field(default_factory=list)
     moved: dict = field(default_factory=dict)
+    caps: LandCaps = field(default_factory=lambda: LandCaps([]))
 
     def ring_xy(self, ring: list[int]) -> np.ndarray:
         """Closed coordinate array of a ring (first point repeated last)."""
@@ -148,7 +151,8 @@ class SeaGeometry:
             "coast_points_added": self.points_added,
             "coarsening_reduced_for": self.repaired,
             "close_coastlines": self.close,
-            "thin_features": _removed_summary(self.removed, self.corner_angle),
+            "thin_features": {**_removed_summary(self.removed, self.corner_angle),
+                              "size_caps": self.caps.summary()},
             "coast_moved": {**self.moved, "tolerance_relative": self.coarsen},
         }
 
@@ -162,8 +166,9 @@ def _removed_summary(removed: list[dict], corner_angle) -> dict:
         "land_removed": sum(f["kind"] == "land" for f in done),
         "land_necks_left": sum(f["kind"] == "neck" for f in removed),
         "buffer_errors_refused": sum(f["kind"] == "buffer_error" for f in removed),
+        "member_land_left": sum(f["kind"] == "member_land" for f in removed),
         "largest": done[0] if done else None,
-        "first": removed[:20],
+        "first": [{k: v for k, v in f.items() if k != "points"} for f in removed[:20]],
     }
 
 
@@ -222,7 +227,9 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     if corner_angle is not None:
         sea, removed = remove_thin_features(sea_in, judge, bounds, coastlines, straits,
                                             corner_angle)
-    polys, islands = drop_small(sea, judge, bounds, min_island_area, land_shapes(coastlines),
+    caps = LandCaps(removed)
+    polys, islands = drop_small(sea, caps.capped(judge), bounds, min_island_area,
+                                land_shapes(coastlines),
                                 np.asarray(keep, np.int64),
                                 coastlines.ids if coastlines is not None else ())
     if not polys:
@@ -231,11 +238,12 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
                             "minimum island area")
     pieces, surfaces = split_rings(polys, bounds)
     _name_pieces(pieces, coastlines, bounds)
-    repaired = coarsen_pieces(pieces, surfaces, size, grid, coarsen, corner_angle)
-    added = densify_pieces(pieces, size, grid)
+    repaired = coarsen_pieces(pieces, surfaces, size, grid, coarsen, corner_angle, caps)
+    added = densify_pieces(pieces, size, grid, caps=caps)
     geometry = SeaGeometry(bounds, pieces, surfaces, min_island_area=min_island_area,
                            coarsen=coarsen, repaired=repaired, points_added=added,
-                           corner_angle=corner_angle, removed=removed, islands=islands)
+                           corner_angle=corner_angle, removed=removed, islands=islands,
+                           caps=caps)
     geometry.close = close_coastlines(geometry, size, grid)
     # what the mesh leaves out on purpose (removed features, dropped islands and lakes) is
     # not the coast moving
@@ -558,7 +566,7 @@ def coarsen_line(xy: np.ndarray, gamma: np.ndarray) -> np.ndarray:
     return keep
 
 
-def densify_pieces(pieces, size: np.ndarray, grid: Grid, passes: int = 6) -> int:
+def densify_pieces(pieces, size: np.ndarray, grid: Grid, passes: int = 6, caps=None) -> int:
     """Split the coast segments that are longer than the local spacing; returns points added.
 
     gmsh's spline through the kept points (a Catmull-Rom curve) overshoots at sharp corners by a
@@ -572,7 +580,10 @@ def densify_pieces(pieces, size: np.ndarray, grid: Grid, passes: int = 6) -> int
     crossed the opposite side on GSHHS 'l' Ellesmere). A segment is cut into equal
     parts no longer than the smallest spacing at its ends and its middle, and the new segments
     are checked again (``passes`` times), so a dip between two far points is not missed. The
-    polylines keep their shape: only points on their segments are added.
+    polylines keep their shape: only points on their segments are added. ``caps``
+    (:class:`rasterfield.coastclean.LandCaps`) cap the size and the floor near the thin land
+    kept: a spline through points a tenth of a cell apart crossed itself on a thin island
+    10 m wide (GSHHS i, Komodo).
     """
     coast = [k for k, p in enumerate(pieces) if p.kind == "coast"]
     if not coast:
@@ -600,7 +611,7 @@ def densify_pieces(pieces, size: np.ndarray, grid: Grid, passes: int = 6) -> int
         probes = np.concatenate([a, (a + b) / 2, b])
         spacing = _spacing(probes, np.tile(owner, 3),
                            np.concatenate([arc_a, (arc_a + arc_b) / 2, arc_b]), segments, curves,
-                           tree, size, grid)
+                           tree, size, grid, caps)
         local = spacing.reshape(3, -1).min(axis=0)
         parts = np.maximum(1, np.ceil(np.hypot(*(b - a).T) / local)).astype(np.int64)
         if (parts == 1).all():
@@ -651,11 +662,16 @@ def _nearest_other(gap, hit, seg, points, owner, arc, segments, curves, s) -> No
     np.minimum.at(gap, hit[other], d[other])
 
 
-def _spacing(points, owner, arc, segments, curves: _Curves, tree, size, grid) -> np.ndarray:
+def _spacing(points, owner, arc, segments, curves: _Curves, tree, size, grid,
+             caps=None) -> np.ndarray:
     """min(size, half the distance to the nearest other stretch of coast within twice that
-    size), floored at a tenth of a cell, at each point (CRS units). ``arc`` is each point's arc
-    length along its piece ``owner``."""
+    size), floored at a tenth of a cell or at the cap (``caps``), at each point (CRS units).
+    ``arc`` is each point's arc length along its piece ``owner``."""
     s = bilinear(size, grid, points[:, 0], points[:, 1])
+    floor = grid.resolution / 10
+    if caps:
+        cap = caps.at(points[:, 0], points[:, 1])
+        s, floor = np.minimum(s, cap), np.minimum(floor, cap)
     gap = np.full(len(points), np.inf)
     # by blocks of points: where sizes are hundreds of km, every segment is within reach of
     # every point, and all the pairs at once ran out of memory (the paper's Arctic read in deg)
@@ -666,11 +682,11 @@ def _spacing(points, owner, arc, segments, curves: _Curves, tree, size, grid) ->
                               distance=2 * s[block])
         hit += lo
         _nearest_other(gap, hit, seg, points, owner, arc, segments, curves, s)
-    return np.maximum(np.minimum(s, gap / 2), grid.resolution / 10)
+    return np.maximum(np.minimum(s, gap / 2), floor)
 
 
 def coarsen_pieces(pieces, surfaces, size, grid, coarsen: float,
-                   corner_angle: float | None = None) -> list[str]:
+                   corner_angle: float | None = None, caps=None) -> list[str]:
     """Coarsen every coast piece in place; rings that then cross or touch are redone with less
     coarsening (see _COARSEN_RETRIES). Returns the names of the coastlines so repaired.
 
@@ -679,6 +695,9 @@ def coarsen_pieces(pieces, surfaces, size, grid, coarsen: float,
     kept point closer than the size to a corner cut before coarsening is dropped, and the cut
     corner turned back into a sharp one (the tip of a fjord of GSHHS l, bevelled 1.5 km wide
     under a size of 4 km, came back a 17 degree corner, with a sliver in it).
+
+    ``caps`` (:class:`rasterfield.coastclean.LandCaps`): the size near the thin land kept is
+    capped.
 
     Raises GeometryError naming the coastlines and the place when rings cross or touch even as
     read.
@@ -690,8 +709,10 @@ def coarsen_pieces(pieces, surfaces, size, grid, coarsen: float,
         ring_of[surfaces[s][r]] = j
     coast = np.array([p.kind == "coast" for p in pieces])
     xy = np.vstack(original)
-    gamma0 = np.split(bilinear(size, grid, xy[:, 0], xy[:, 1]),
-                      np.cumsum([len(p) for p in original])[:-1])
+    s = bilinear(size, grid, xy[:, 0], xy[:, 1])
+    if caps:
+        s = np.minimum(s, caps.at(xy[:, 0], xy[:, 1]))
+    gamma0 = np.split(s, np.cumsum([len(p) for p in original])[:-1])
     factor = np.where(coast, coarsen, 0.0)
     todo = np.flatnonzero(coast & (factor > 0))
     level = np.zeros(len(pieces), np.int64)

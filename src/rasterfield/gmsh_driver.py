@@ -165,6 +165,8 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                 field_tag = _background(gmsh, background, files, exact)
             if background == "exact":
                 exact.set_curve_sizes(gmsh, curve_piece, geometry, size, grid)
+            if geometry.caps:
+                field_tag = _caps(gmsh, geometry.caps, field_tag, float(np.max(size)))
         for name, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
                             ("Mesh.MeshSizeFromCurvature", 0),
                             ("Mesh.MeshSizeMax", float(np.max(size))),
@@ -196,7 +198,8 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                             "optimised": optimised,
                             "sites": sliver_sites(
                                 mesh.xy, mesh.triangles, mesh.boundary, mesh.boundary_piece,
-                                None, size_at or _final_size(size, grid, files),
+                                None, geometry.caps.capped(size_at or _final_size(size, grid,
+                                                                                  files)),
                                 removed=geometry.removed, balls=refinement["first"])[:20]
                             if optimised["below"] else []}
         mesh.refinement = refinement
@@ -346,6 +349,33 @@ def _structured(f, files: Path) -> int:
     tag = f.add("Min")
     f.setNumbers(tag, "FieldsList", least)
     return tag
+
+
+def _caps(gmsh, caps, background: int | None, size_max: float) -> int:
+    """The Min of ``background`` and the size caps around kept thin land
+    (:class:`rasterfield.coastclean.LandCaps`): per class of widths, a Distance field from
+    free points on its coast (points in no curve or surface: they mesh nothing) through a
+    linear Threshold, w at the coast to ``size_max`` at (size_max - w) / CAP_GRADE, as
+    ``LandCaps.at`` computes it. Set as the background; returns its tag."""
+    from rasterfield.coastclean import CAP_GRADE
+
+    f = gmsh.model.mesh.field
+    fields = [background] if background is not None else []
+    for w, points in zip(caps.widths, caps.points):
+        tags = [gmsh.model.geo.addPoint(x, y, 0.0) for x, y in points]
+        gmsh.model.geo.synchronize()
+        distance = f.add("Distance")
+        f.setNumbers(distance, "PointsList", tags)
+        threshold = f.add("Threshold")
+        f.setNumber(threshold, "InField", distance)
+        for key, value in (("SizeMin", w), ("SizeMax", max(size_max, w)), ("DistMin", 0.0),
+                           ("DistMax", max(size_max - w, 0.0) / CAP_GRADE)):
+            f.setNumber(threshold, key, float(value))
+        fields.append(threshold)
+    least = f.add("Min")
+    f.setNumbers(least, "FieldsList", fields)
+    f.setAsBackgroundMesh(least)
+    return least
 
 
 def _threshold(gmsh, curve_piece: dict, geometry: SeaGeometry, fc) -> int:

@@ -34,7 +34,7 @@ import shapely
 from rasterfield import criteria
 from rasterfield.config import Config
 from rasterfield.geometry import SeaGeometry
-from rasterfield.grid import Grid, bilinear
+from rasterfield.grid import Grid
 from rasterfield.nesting import read_levels
 from rasterfield.timing import format_timings
 
@@ -148,15 +148,16 @@ def quality(q: np.ndarray) -> dict:
     """min / mean / 5th percentile of gmsh's gamma quality per triangle."""
     return {"min": float(q.min()), "mean": float(q.mean()), "p5": float(np.percentile(q, 5))}
 
-def size_conformity(xy: np.ndarray, edges: np.ndarray, size: np.ndarray, grid: Grid) -> dict:
+def size_conformity(xy: np.ndarray, edges: np.ndarray, size_at) -> dict:
     """Edge length over the size field at the edge's midpoint, for every mesh edge.
 
-    The size is the bilinear interpolation of the size grid (what the backgrounds give).
+    ``size_at(x, y)``: the size gmsh meshed with (the bilinear interpolation of the size grid,
+    of the finest level holding the point where the build nested, capped near kept thin land).
     Returns ``{"median", "p5", "p95"}``: 1 is a mesh that follows the field exactly.
     """
     a, b = xy[edges[:, 0]], xy[edges[:, 1]]
     mid = (a + b) / 2
-    ratio = np.hypot(*(b - a).T) / bilinear(size, grid, mid[:, 0], mid[:, 1])
+    ratio = np.hypot(*(b - a).T) / size_at(mid[:, 0], mid[:, 1])
     p5, median, p95 = np.percentile(ratio, [5, 50, 95])
     return {"median": float(median), "p5": float(p5), "p95": float(p95)}
 

@@ -138,7 +138,7 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
         # the nested windows are read once: for the geometry, the sliver sites, the sections
         mesh_size_at = nested_size_at(src, built, size, grid)
         inputs, geometry, dropped = mesh_geometry(config, built, size, grid, mesh_size_at)
-    size_at = mesh_size_at or (lambda x, y: bilinear(size, grid, x, y))
+    size_at = geometry.caps.capped(mesh_size_at or (lambda x, y: bilinear(size, grid, x, y)))
     for c in geometry.close[:5]:
         log.warning("coastlines %s and %s are %.4g apart at x=%.6g, y=%.6g, where the size is "
                     "%.4g: their 1D meshes may cross (a strait or group field there resolves it)",
@@ -170,7 +170,7 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
             "triangles": int(len(mesh.triangles)),
             "quality_gamma": quality(mesh.quality),
             "slivers": mesh.slivers,
-            "size_conformity": size_conformity(mesh.xy, edges, size, grid),
+            "size_conformity": size_conformity(mesh.xy, edges, size_at),
             "elements_across": elements_across(config, inputs, src, built, geometry, mesh,
                                                edges, size_at),
             "geometry": geometry.summary(),
