@@ -150,15 +150,25 @@ def test_figures_drawn_in_their_own_process_are_in_the_build_manifest(island, tm
     assert not reusable(out, load_config(cfg))[0]
 
 
-def test_a_drawing_process_that_dies_is_a_clear_error():
+def _exit_3(png):
+    """A figure whose drawing process dies (pickled by name, imported there)."""
     import os
 
+    os._exit(3)
+
+
+def _divide_by_zero(png):
+    return 1 / 0
+
+
+def test_a_drawing_process_that_dies_is_a_clear_error(tmp_path):
     from rasterfield._drawer import Drawer
     from rasterfield.timing import Timings
 
     with pytest.raises(RuntimeError, match=r"drawing process ended \(exit code 3\)"):
         with Drawer(Timings()) as drawer:
-            drawer.submit("figure", os._exit, 3)
+            drawer.submit("figure", _exit_3, tmp_path / "x.png")
+    assert not list(tmp_path.iterdir())
 
 
 def test_a_script_without_a_main_guard_meshes_with_its_figures(island, tmp_path):
@@ -181,17 +191,15 @@ def test_a_script_without_a_main_guard_meshes_with_its_figures(island, tmp_path)
 
 def test_a_figure_failing_in_the_drawing_process_fails_the_mesh_and_leaves_nothing(
         island, tmp_path, monkeypatch):
-    import operator
-
     from rasterfield._drawer import Drawer
 
     cfg, _, _ = island
     real = Drawer.submit
 
-    def failing(self, stage, fn, *args, **kwargs):
+    def failing(self, stage, fn, path, *args, **kwargs):
         if stage == "figure":  # 1 / 0 in the drawing process
-            return real(self, stage, operator.truediv, 1, 0)
-        return real(self, stage, fn, *args, **kwargs)
+            return real(self, stage, _divide_by_zero, path)
+        return real(self, stage, fn, path, *args, **kwargs)
 
     monkeypatch.setattr(Drawer, "submit", failing)
     with pytest.raises(ZeroDivisionError):

@@ -343,7 +343,7 @@ def test_a_feature_reaching_past_its_band_window_is_treated_whole_in_a_grown_win
     sea = sea_of(land)
     window = shapely.box(3000, 3000, 7000, 7000)
     args = (1 / math.sin(math.radians(cc.CORNER_ANGLE) / 2), shapely.box(*DOMAIN),
-            size_at(400.0), None, [], None)
+            size_at(400.0), None, [], (set(), 0.0), None)
     left, found = cc._treat(sea, 150.0, "water", *args, window=window, regrow=0)
     assert left.area == pytest.approx(sea.area) and not found  # cut by the window: left
     gone, found = cc._treat(sea, 150.0, "water", *args, window=window)

@@ -8,24 +8,31 @@ thread, 3.1-3.6 s with this process). A plain child process, not :mod:`multiproc
 spawned worker imports the caller's main module again, which re-runs a user's script that has
 no ``if __name__ == "__main__"`` guard.
 
-Jobs are ``(function, args, kwargs)`` pickled to the child's stdin, in order; the child answers
-each with its wall time or the exception it raised. A thread here sends them and reads the
-answers, so that the caller never waits for the pipe.
+Jobs are ``(function, args, kwargs)`` pickled to the child's stdin, in order; the child draws
+each into memory and answers with its wall time and the PNG, or the exception it raised. A
+thread here sends them, reads the answers and writes the files (atomically), so that the caller
+never waits for the pipe, and a child that outlives its killed parent writes nothing: it drew
+into the parent's staging folder once, while the next run was removing it (tests/test_faults.py
+found the staging left).
 """
 
 from __future__ import annotations
 
+import io
 import os
 import pickle
 import subprocess
 import sys
 import time
+from pathlib import Path
 
+from rasterfield.io._atomic import atomic_path
+from rasterfield.io._diskfull import disk_full_errors
 from rasterfield.timing import Timings
 
 
 class Drawer:
-    """The drawing process, as a context manager. :meth:`submit` queues a job (a stage of
+    """The drawing process, as a context manager. :meth:`submit` queues a figure (a stage of
     ``timings``, measured in the child; ``names`` lists them). Leaving the block waits for every
     job and raises the first job's error; after an error in the block it waits too (nothing
     writes into a folder the caller is about to discard), and the block's error is raised."""
@@ -42,11 +49,14 @@ class Drawer:
                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
         self._sender = ThreadPoolExecutor(1, thread_name_prefix="rasterfield-drawer")
 
-    def submit(self, stage: str, fn, *args, **kwargs) -> None:
+    def submit(self, stage: str, fn, path, *args, **kwargs) -> None:
+        """``fn(path, *args, **kwargs)``, a function of :mod:`rasterfield.plot`: drawn there
+        into memory, written to ``path`` here."""
         self.names.append(stage)
-        self._jobs.append((stage, self._sender.submit(self._call, fn, args, kwargs)))
+        self._jobs.append((stage, self._sender.submit(self._call, fn, Path(path), args,
+                                                      kwargs)))
 
-    def _call(self, fn, args, kwargs) -> float:
+    def _call(self, fn, path: Path, args, kwargs) -> float:
         try:
             pickle.dump((fn, args, kwargs), self._child.stdin, pickle.HIGHEST_PROTOCOL)
             self._child.stdin.flush()
@@ -56,7 +66,10 @@ class Drawer:
                                "before it drew the figure") from None
         if not ok:
             raise value
-        return value
+        seconds, png = value
+        with atomic_path(path) as tmp, disk_full_errors(path):
+            tmp.write_bytes(png)
+        return seconds
 
     def __enter__(self):
         return self
@@ -92,8 +105,9 @@ def main() -> None:
             return
         t0 = time.perf_counter()
         try:
-            fn(*args, **kwargs)
-            answer = (True, time.perf_counter() - t0)
+            png = io.BytesIO()
+            fn(png, *args, **kwargs)
+            answer = (True, (time.perf_counter() - t0, png.getvalue()))
         except Exception as exc:  # sent back, raised there
             answer = (False, exc)
         pickle.dump(answer, answers, pickle.HIGHEST_PROTOCOL)

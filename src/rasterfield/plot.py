@@ -295,8 +295,14 @@ def _figure(width, height, dpi):
 
 
 def _save(fig, path, tight):
+    """Write the figure to ``path`` atomically, or into ``path`` where it is a binary file
+    object (the drawing process draws into memory, :mod:`rasterfield._drawer`)."""
+    bbox = "tight" if tight else None
+    if hasattr(path, "write"):
+        fig.savefig(path, format="png", bbox_inches=bbox)
+        return
     with atomic_path(path) as tmp, disk_full_errors(path):
-        fig.savefig(tmp, format="png", bbox_inches="tight" if tight else None)
+        fig.savefig(tmp, format="png", bbox_inches=bbox)
 
 
 def size_range_km(size: np.ndarray, crs) -> tuple[float, float]:
