@@ -112,6 +112,10 @@ class MeshConfig:
     min_island_area: float | None = None
     coarsen: float = 0.5
     corner_angle: float = 30.0
+    strips: int = 2
+    """The sea is cut into this many strips of equal work, meshed in parallel
+    (:func:`rasterfield.geometry.cut_strips`): a fixed number, not the machine's cores, so that
+    a config gives the same mesh on every machine; 1 turns it off."""
 
 
 @dataclass(frozen=True)
@@ -388,9 +392,14 @@ def _bathymetry(b: dict, where: str, base: Path) -> dict:
 
 
 def _mesh(m: dict, where: str) -> MeshConfig:
-    _known(m, {"bounds", "algorithm", "min_island_area", "coarsen", "corner_angle"}, where,
-           "[mesh]")
+    _known(m, {"bounds", "algorithm", "min_island_area", "coarsen", "corner_angle", "strips"},
+           where, "[mesh]")
+    strips = m.get("strips", 2)
+    if not isinstance(strips, int) or isinstance(strips, bool) or not 1 <= strips <= 64:
+        raise ConfigError(f"{where}: [mesh]: strips must be a whole number from 1 to 64 (the "
+                          f"sea is cut into that many strips meshed in parallel), got {strips!r}")
     return MeshConfig(
+        strips=strips,
         bounds=_box(m, "bounds", where, "[mesh]"),
         algorithm=_str(m, "algorithm", where, "[mesh]", choices=("frontal", "delaunay"))
         or "frontal",

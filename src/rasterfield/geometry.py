@@ -11,12 +11,16 @@ Coastlines given as lines, not polygons: a closed line is taken as the coast of 
 inside the ring); an open line inside the domain is refused, because nothing says which side is
 land. Give such coastlines as polygons (or close them along the domain edge).
 
+For gmsh to mesh on every core, :func:`cut_strips` cuts a large sea into strips of about equal
+work along straight lines that cross the coast steeply (``"cut"`` pieces, shared by the two
+surfaces they separate): gmsh meshes surfaces in parallel, one per thread.
+
 Every length is in CRS units, every area in CRS units squared.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import shapely
@@ -34,6 +38,22 @@ FOLD_RATIO = 2.0
 the way between them along the coast is more than this times the straight distance; below it
 they are one stretch of coast that merely bends (a corner of 60 degrees gives 2)."""
 
+STRIP_TRIANGLES = 20_000
+"""A sea expected to hold fewer triangles than this is not cut (gmsh meshes it in about 0.3 s)."""
+
+CUT_ANGLE = 60.0
+"""A cut crosses the coast at no less than this (degrees), the coast taken over the local size
+either side of the crossing: the corners it makes are then 60-120 degrees."""
+
+CUT_SEARCH = 0.25
+"""A cut is looked for within this fraction of a strip's width of the place that splits the
+work equally, at CUT_CANDIDATES places, nearest first."""
+
+CUT_CANDIDATES = 41
+
+WORK_SAMPLES = 400
+"""Lattice points per side on which the work (expected triangles) is estimated."""
+
 _COARSEN_RETRIES = (1.0, 0.25, 0.0)
 """Fractions of ``coarsen`` tried, in order, on a ring whose coarsened version self-intersects or
 touches another ring; 0 is the ring as read, which is refused if it is still bad."""
@@ -50,7 +70,8 @@ class Piece:
     Attributes
     ----------
     kind : str
-        ``"coast"`` or ``"open"`` (the domain edge).
+        ``"coast"``, ``"open"`` (the domain edge) or ``"cut"`` (between two strips,
+        :func:`cut_strips`: one piece in each of their rings, the same line reversed).
     xy : ndarray of float64, shape (m, 2)
         Points from the start of the piece to its end, in ring order. A closed piece (an island
         or a coast ring that never meets the domain edge) repeats its first point last.
@@ -123,31 +144,39 @@ class SeaGeometry:
     removed: list[dict] = field(default_factory=list)
     moved: dict = field(default_factory=dict)
     caps: LandCaps = field(default_factory=lambda: LandCaps([]))
+    strips: dict = field(default_factory=lambda: {"strips": 1})
+    points: tuple[int, int] | None = None
 
     def ring_xy(self, ring: list[int]) -> np.ndarray:
         """Closed coordinate array of a ring (first point repeated last)."""
         return _join([self.pieces[k].xy for k in ring])
 
-    def polygons(self) -> shapely.MultiPolygon:
-        """The (coarsened) sea as shapely polygons, straight segments between kept points."""
-        return shapely.MultiPolygon([
+    def polygons(self) -> shapely.Geometry:
+        """The (coarsened) sea as shapely polygons, straight segments between kept points (the
+        strips joined again)."""
+        sea = shapely.MultiPolygon([
             shapely.Polygon(self.ring_xy(rings[0]), [self.ring_xy(r) for r in rings[1:]])
             for rings in self.surfaces])
+        return shapely.union_all(sea.geoms) if self.strips["strips"] > 1 else sea
 
     def summary(self) -> dict:
         """JSON-ready counts for the mesh report."""
         coast = [p for p in self.pieces if p.kind == "coast"]
+        points_in, kept = self.points or (int(sum(p.points_in for p in coast)),
+                                          int(sum(len(p.xy) for p in coast)))
         return {
             "bounds": list(self.bounds),
             "surfaces": len(self.surfaces),
+            "strips": self.strips,
             "coast_curves": len(coast),
-            "open_curves": len(self.pieces) - len(coast),
+            "open_curves": sum(p.kind == "open" for p in self.pieces),
+            "cut_curves": sum(p.kind == "cut" for p in self.pieces),
             **self.islands,
             "min_island_area": self.min_island_area if self.min_island_area is not None
             else f"{ISLAND_FACTOR:g} x (smallest size on the island's coast)^2",
             "coarsen": self.coarsen,
-            "coast_points_in": int(sum(p.points_in for p in coast)),
-            "coast_points_kept": int(sum(len(p.xy) for p in coast)) - self.points_added,
+            "coast_points_in": points_in,
+            "coast_points_kept": kept - self.points_added,
             "coast_points_added": self.points_added,
             "coarsening_reduced_for": self.repaired,
             "close_coastlines": self.close,
@@ -175,6 +204,7 @@ def _removed_summary(removed: list[dict], corner_angle) -> dict:
 def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
                  min_island_area: float | None = None, coarsen: float = 0.5,
                  straits=(), corner_angle: float | None = CORNER_ANGLE, mesh_size_at=None,
+                 strips: int = 1,
                  keep=()) -> SeaGeometry:
     """The sea of the mesh domain, checked and coarsened.
 
@@ -209,6 +239,9 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         (set members: a field was asked for them), unless the treatment left less than
         :data:`PIECE_FLOOR` of them; ``islands_kept_as_members`` counts those kept below the
         threshold, ``members_lost`` names those the treatment left below the floor.
+    strips : int
+        The sea is cut into this many strips of about equal work (:func:`cut_strips`), the last
+        step; 1: not cut.
 
     Raises
     ------
@@ -252,7 +285,7 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         [p.xy for p in pieces if p.kind == "coast"]) if any(p.kind == "coast" for p in pieces)
         else shapely.LineString(), left_out, size_at, grid.resolution / 2,
         cut=_coast_of(sea, bounds) if removed else None)
-    return geometry
+    return cut_strips(geometry, caps.capped(judge), strips)
 
 
 def _coast_of(sea, bounds) -> shapely.Geometry:
@@ -469,51 +502,55 @@ def drop_small(sea, size_at, bounds, min_island_area=None, land=(), members=(), 
         "lakes_dropped": int((~is_hole & ~kept_ring).sum())}
 
 
-def split_rings(polys, bounds):
-    """Cut every ring where it runs along the domain edge.
+def split_rings(polys, bounds, cuts=None):
+    """Cut every ring where it runs along the domain edge (and along the cut lines ``cuts``,
+    ``(axis, coordinates)``: x = c for axis 0, y = c for axis 1).
 
     Returns ``(pieces, surfaces)`` as in :class:`SeaGeometry`, pieces not yet named. Points
-    within a hair of the domain edge are snapped onto it, so the open pieces are exactly straight.
+    within a hair of the domain edge (or a cut) are snapped onto it, so the open (and cut)
+    pieces are exactly straight.
     """
     xmin, ymin, xmax, ymax = bounds
     eps = 1e-9 * max(xmax - xmin, ymax - ymin)
+    axis, at = cuts if cuts else (0, ())
     pieces, surfaces = [], []
     for poly in polys:
         rings = []
         for ring in [poly.exterior, *poly.interiors]:
             xy = shapely.get_coordinates(ring).copy()
-            sides = np.column_stack([np.abs(xy[:, 0] - xmin) <= eps,
-                                     np.abs(xy[:, 1] - ymin) <= eps,
-                                     np.abs(xy[:, 0] - xmax) <= eps,
-                                     np.abs(xy[:, 1] - ymax) <= eps])
-            xy[sides[:, 0], 0], xy[sides[:, 2], 0] = xmin, xmax
-            xy[sides[:, 1], 1], xy[sides[:, 3], 1] = ymin, ymax
-            # a straight segment with both ends on one side of the box lies along that side
-            on_edge = (sides[:-1] & sides[1:]).any(axis=1)
-            rings.append(_runs(xy, on_edge, pieces))
+            lines = [(0, xmin), (1, ymin), (0, xmax), (1, ymax)] + [(axis, c) for c in at]
+            sides = np.column_stack([np.abs(xy[:, a] - c) <= eps for a, c in lines])
+            for j, (a, c) in enumerate(lines):
+                xy[sides[:, j], a] = c
+            # a straight segment with both ends on one side of the box (or one cut) lies along it
+            along = sides[:-1] & sides[1:]
+            kind = np.where(along[:, 4:].any(axis=1), 2, np.where(along[:, :4].any(axis=1), 1, 0))
+            rings.append(_runs(xy, kind, pieces))
         surfaces.append(rings)
     return pieces, surfaces
 
 
-def _runs(xy, on_edge, pieces) -> list[int]:
-    """Append the runs of a closed ring (segments ``on_edge`` or not) to ``pieces``."""
-    n = len(on_edge)
+_KINDS = ("coast", "open", "cut")
+
+
+def _runs(xy, kind, pieces) -> list[int]:
+    """Append the runs of a closed ring (segments of ``kind``: 0 coast, 1 open, 2 cut) to
+    ``pieces``."""
+    n = len(kind)
     first = len(pieces)
-    change = np.flatnonzero(on_edge != np.roll(on_edge, 1))
+    change = np.flatnonzero(kind != np.roll(kind, 1))
     if not change.size:
-        kind = "open" if on_edge[0] else "coast"
-        pieces.append(Piece(kind, xy, points_in=len(xy)))
+        pieces.append(Piece(_KINDS[kind[0]], xy, points_in=len(xy)))
         return [first]
     shift = change[0]
     ring = np.vstack([xy[shift:-1], xy[:shift + 1]])
-    edge = np.roll(on_edge, -shift)
+    edge = np.roll(kind, -shift)
     starts = np.append(change - shift, n)
     for a, b in zip(starts[:-1], starts[1:]):
         part = ring[a:b + 1]
-        kind = "open" if edge[a] else "coast"
-        if kind == "open":
+        if edge[a]:
             part = _straighten(part)
-        pieces.append(Piece(kind, part, points_in=len(part)))
+        pieces.append(Piece(_KINDS[edge[a]], part, points_in=len(part)))
     return list(range(first, len(pieces)))
 
 
@@ -526,6 +563,122 @@ def _straighten(xy: np.ndarray) -> np.ndarray:
     turn = (np.abs(d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0])
             > 1e-12 * (np.abs(d[:-1]).sum(1) * np.abs(d[1:]).sum(1)))
     return xy[np.concatenate([[True], turn, [True]])]
+
+
+def cut_strips(geometry: SeaGeometry, size_at, strips: int) -> SeaGeometry:
+    """The sea cut into ``strips`` strips of about equal work, for gmsh to mesh in parallel
+    (one surface per thread); ``geometry`` itself where it is not cut (``strips`` says why).
+
+    The work is the expected number of triangles, 4 / (sqrt 3 s^2) per unit area of sea, on a
+    lattice of WORK_SAMPLES points a side. The cuts are straight lines across the longer side
+    of the domain at the places that split it equally, each moved (by up to CUT_SEARCH of a
+    strip's width) to the nearest place where every crossing with the coast is steep
+    (CUT_ANGLE over the local size either side), every stretch of it through the sea at least
+    twice the local size long, and its inside at least half the local size from any coast; a
+    cut that finds no such place is left out. Below STRIP_TRIANGLES the sea is not cut. The
+    coast is cut at the crossings only (no point moves), so each strip's 1D mesh meets its
+    neighbour's on the shared line.
+    """
+    if strips < 2:
+        return geometry
+    xmin, ymin, xmax, ymax = geometry.bounds
+    axis = 0 if xmax - xmin >= ymax - ymin else 1
+    lo, hi = geometry.bounds[axis], geometry.bounds[axis + 2]
+    sea = geometry.polygons()
+    n = WORK_SAMPLES
+    dx, dy = (xmax - xmin) / n, (ymax - ymin) / n
+    x, y = np.meshgrid(xmin + (np.arange(n) + 0.5) * dx, ymin + (np.arange(n) + 0.5) * dy)
+    wet = shapely.contains_xy(sea, x, y)
+    work = np.zeros((n, n))
+    work[wet] = 4 / (np.sqrt(3) * size_at(x[wet], y[wet]) ** 2) * dx * dy
+    total = float(work.sum())
+    info = {"strips": 1, "triangles_expected": round(total)}
+    if total < STRIP_TRIANGLES:
+        geometry.strips = {**info, "reason": f"fewer than {STRIP_TRIANGLES:,} triangles expected"}
+        return geometry
+    share = np.concatenate([[0.0], np.cumsum(work.sum(axis=1 - axis))]) / total
+    edges = np.linspace(lo, hi, n + 1)
+    width = (hi - lo) / strips
+    boundary = shapely.boundary(sea)
+    at = []
+    for j in range(1, strips):
+        middle = float(np.interp(j / strips, share, edges))
+        offsets = np.linspace(-CUT_SEARCH, CUT_SEARCH, CUT_CANDIDATES) * width
+        for c in middle + offsets[np.argsort(np.abs(offsets), kind="stable")]:
+            if (at[-1] if at else lo) + width / 4 < c < hi - width / 4 and _cut_ok(
+                    sea, boundary, axis, float(c), geometry.bounds, size_at):
+                at.append(float(c))
+                break
+    if not at:
+        geometry.strips = {**info, "reason": "no cut crosses the coast steeply enough"}
+        return geometry
+    bounds = [lo, *at, hi]
+    boxes = [shapely.box(*((a, ymin, b, ymax) if axis == 0 else (xmin, a, xmax, b)))
+             for a, b in zip(bounds[:-1], bounds[1:])]
+    polys = [p for b in boxes for p in shapely.get_parts(shapely.intersection(sea, b))
+             if isinstance(p, shapely.Polygon) and p.area > 0]
+    pieces, surfaces = split_rings(polys, geometry.bounds, (axis, at))
+    _names_from(pieces, geometry.pieces, geometry.bounds)
+    coast = [p for p in geometry.pieces if p.kind == "coast"]
+    return replace(geometry, pieces=pieces, surfaces=surfaces,
+                   strips={**info, "strips": len(at) + 1, "axis": "xy"[axis], "at": at},
+                   points=(int(sum(p.points_in for p in coast)),
+                           int(sum(len(p.xy) for p in coast))))
+
+
+def _cut_ok(sea, boundary, axis, c, bounds, size_at) -> bool:
+    """Whether the line ``axis`` = c crosses the sea as :func:`cut_strips` asks."""
+    a, b = bounds[1 - axis], bounds[3 - axis]
+    line = shapely.LineString([(c, a), (c, b)] if axis == 0 else [(a, c), (b, c)])
+    runs = [g for g in shapely.get_parts(shapely.intersection(sea, line))
+            if isinstance(g, shapely.LineString) and g.length > 0]
+    if not runs:
+        return False
+    rings = shapely.get_rings(shapely.get_parts(sea))
+    tree = shapely.STRtree(rings)
+    direction = np.eye(2)[1 - axis]
+    for run in runs:
+        ends = shapely.get_coordinates(run)[[0, -1]]
+        s_end = size_at(ends[:, 0], ends[:, 1])
+        if run.length < 2 * s_end.max():
+            return False
+        for (x, y), s in zip(ends, s_end):
+            if abs((x, y)[1 - axis] - a) < 1e-9 * (b - a) or abs((x, y)[1 - axis] - b) < 1e-9 * (
+                    b - a):
+                continue  # at the domain edge: a right angle
+            point = shapely.Point(x, y)
+            ring = rings[tree.query_nearest(point)[0]]
+            t, length = ring.project(point), ring.length
+            for u in (t - s, t + s):
+                q = shapely.get_coordinates(ring.interpolate(u % length))[0]
+                v = q - (x, y)
+                norm = np.hypot(*v)
+                if norm == 0 or np.degrees(np.arccos(min(1.0, abs(v @ direction) / norm))) < (
+                        CUT_ANGLE):
+                    return False
+        # its inside, beyond a size from either end, half a size from any coast
+        s_min = float(s_end.min())
+        t = np.arange(s_end[0], run.length - s_end[1], s_min / 2)
+        if len(t):
+            points = shapely.line_interpolate_point(run, t)
+            xy = shapely.get_coordinates(points)
+            if (shapely.distance(points, boundary) < 0.5 * size_at(xy[:, 0], xy[:, 1])).any():
+                return False
+    return True
+
+
+def _names_from(pieces, named, bounds) -> None:
+    """Name each coast piece after the coast pieces of ``named`` it lies on (a hair's width)."""
+    coast = [k for k, p in enumerate(pieces) if p.kind == "coast"]
+    old = [p for p in named if p.kind == "coast"]
+    if not coast or not old:
+        return
+    tol = 1e-7 * max(bounds[2] - bounds[0], bounds[3] - bounds[1])
+    hit, line = shapely.STRtree(_linestrings([p.xy for p in old])).query(
+        _linestrings([pieces[k].xy for k in coast]), predicate="dwithin", distance=tol)
+    for j, k in enumerate(coast):
+        pieces[k].names = tuple(sorted({n for i in line[hit == j] for n in old[i].names})) or (
+            "?",)
 
 
 def _name_pieces(pieces, coastlines, bounds) -> None:

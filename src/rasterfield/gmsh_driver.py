@@ -167,7 +167,12 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                 exact.set_curve_sizes(gmsh, curve_piece, geometry, size, grid)
             if geometry.caps:
                 field_tag = _caps(gmsh, geometry.caps, field_tag, float(np.max(size)))
+        # gmsh meshes surfaces in parallel, one per thread (the strips of cut_strips); a
+        # Python size callback would serialise on the GIL
+        threads = 1 if background == "exact" else min(os.cpu_count() or 1,
+                                                      len(geometry.surfaces))
         for name, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
+                            ("General.NumThreads", threads), ("Mesh.MaxNumThreads2D", threads),
                             ("Mesh.MeshSizeFromCurvature", 0),
                             ("Mesh.MeshSizeMax", float(np.max(size))),
                             ("Mesh.MaxNumThreads1D", 1), ("Mesh.Algorithm", ALGORITHMS[algorithm]),
@@ -237,32 +242,49 @@ def _final_size(size, grid, files: Path):
 
 
 def _add_geometry(gmsh, geometry: SeaGeometry) -> dict:
-    """Points, curves, loops, surfaces and physical groups; returns curve tag -> piece index."""
+    """Points, curves, loops, surfaces and physical groups; returns curve tag -> piece index.
+    A cut between two strips (:func:`rasterfield.geometry.cut_strips`) is one line, in both
+    surfaces' loops (reversed in the second), and in no physical group: it is inside the sea."""
     geo = gmsh.model.geo
     curve_piece = {}
     coast, open_ = [], []
     surfaces = []
+    points, cuts = {}, {}
+
+    def point(x, y) -> int:
+        # the ends of pieces, shared by the rings of two strips where a cut meets the coast
+        if (x, y) not in points:
+            points[x, y] = geo.addPoint(x, y, 0.0)
+        return points[x, y]
+
     for rings in geometry.surfaces:
         loops = []
         for ring in rings:
             pieces = [geometry.pieces[k] for k in ring]
-            starts = [geo.addPoint(p.xy[0, 0], p.xy[0, 1], 0.0) for p in pieces]
+            starts = [point(*map(float, p.xy[0])) for p in pieces]
             curves = []
             for j, (k, p) in enumerate(zip(ring, pieces)):
                 end = starts[(j + 1) % len(pieces)]
-                tags = [starts[j], *(geo.addPoint(x, y, 0.0) for x, y in p.xy[1:-1]), end]
                 if p.kind == "coast":
                     # one spline through all kept points: gmsh places the nodes by the size field
+                    tags = [starts[j], *(geo.addPoint(x, y, 0.0) for x, y in p.xy[1:-1]), end]
                     c = geo.addSpline(tags) if len(tags) > 2 else geo.addLine(*tags)
                     curves.append(c)
                     coast.append(c)
                     curve_piece[c] = k
-                else:
-                    for a, b in zip(tags[:-1], tags[1:]):
-                        c = geo.addLine(a, b)
-                        curves.append(c)
+                    continue
+                tags = [starts[j], *(point(float(x), float(y)) for x, y in p.xy[1:-1]), end]
+                for a, b in zip(tags[:-1], tags[1:]):
+                    if (b, a) in cuts:
+                        curves.append(-cuts[b, a])
+                        continue
+                    c = geo.addLine(a, b)
+                    curves.append(c)
+                    curve_piece[c] = k
+                    if p.kind == "cut":
+                        cuts[a, b] = c
+                    else:
                         open_.append(c)
-                        curve_piece[c] = k
             loops.append(geo.addCurveLoop(curves))
         surfaces.append(geo.addPlaneSurface(loops))
     geo.synchronize()
