@@ -596,7 +596,7 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int) -> SeaGeometry:
     if total < STRIP_TRIANGLES:
         geometry.strips = {**info, "reason": f"fewer than {STRIP_TRIANGLES:,} triangles expected"}
         return geometry
-    share = np.concatenate([[0.0], np.cumsum(work.sum(axis=1 - axis))]) / total
+    share = np.concatenate([[0.0], np.cumsum(work.sum(axis=axis))]) / total
     edges = np.linspace(lo, hi, n + 1)
     width = (hi - lo) / strips
     boundary = shapely.boundary(sea)
