@@ -139,7 +139,7 @@ def test_figures_drawn_in_their_own_process_are_in_the_build_manifest(island, tm
     cfg, _, _ = island
     out = tmp_path / "out"
     report = run_mesh(cfg, out)
-    assert report["stages_beside"] == ["write size.png", "figure"]
+    assert report["stages_beside"] == ["write size.png", "frame of mesh.png", "figure"]
     assert all(report["timings_s"][k] > 0 for k in report["stages_beside"])
     built = json.loads((out / "build.json").read_text())
     assert "size.png" in built["manifest"] and "size.png" in built["outputs"]

@@ -179,6 +179,21 @@ def test_triangle_image_matches_the_triangle_finder_at_every_pixel_centre():
     assert agree.all()
 
 
+def test_edge_image_holds_each_edge_s_length_in_the_pixels_it_crosses():
+    from rasterfield.plot import edge_image
+
+    # pixels of 1 x 1 over (0, 0, 20, 10); a triangle with a horizontal edge along y = 7.5
+    # (row 2) from x = 2 to 12, a vertical one along x = 12.5 (column 12) down to y = 2.5 and
+    # the diagonal between them
+    xy = np.array([[2.0, 7.5], [12.5, 7.5], [12.5, 2.5]])
+    image = edge_image(xy, np.array([[0, 1, 2]]), (0.0, 0.0, 20.0, 10.0), (10, 20))
+    lengths = [10.5, 5.0, np.hypot(10.5, 5.0)]
+    assert image.sum() == pytest.approx(sum(lengths))
+    assert image[2, :12].sum() > 9.5                      # the horizontal edge's row
+    assert image[3:7, 12].sum() == pytest.approx(4.0, abs=0.6)  # the vertical one's column
+    assert image[:2].sum() == 0 and image[8:].sum() == 0  # nothing beyond the triangle
+
+
 def test_a_large_mesh_is_drawn_as_an_image_of_its_triangles(tmp_path):
     crs = _utm_grid().crs
     n = 60  # a 60 x 60 lattice of squares, each cut in two: 7,200 right isosceles triangles

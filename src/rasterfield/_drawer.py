@@ -56,9 +56,16 @@ class Drawer:
         self._jobs.append((stage, self._sender.submit(self._call, fn, Path(path), args,
                                                       kwargs)))
 
-    def _call(self, fn, path: Path, args, kwargs) -> float:
+    def prepare(self, stage: str, fn, *args, **kwargs) -> None:
+        """``fn(*args, **kwargs)`` there, writing nothing: work a later figure builds on
+        (:func:`rasterfield.plot.make_frame`)."""
+        self.names.append(stage)
+        self._jobs.append((stage, self._sender.submit(self._call, fn, None, args, kwargs)))
+
+    def _call(self, fn, path: Path | None, args, kwargs) -> float:
         try:
-            pickle.dump((fn, args, kwargs), self._child.stdin, pickle.HIGHEST_PROTOCOL)
+            pickle.dump((fn, args, kwargs, path is not None), self._child.stdin,
+                        pickle.HIGHEST_PROTOCOL)
             self._child.stdin.flush()
             ok, value = pickle.load(self._child.stdout)
         except (BrokenPipeError, EOFError):  # its traceback, if any, is on stderr
@@ -67,8 +74,9 @@ class Drawer:
         if not ok:
             raise value
         seconds, png = value
-        with atomic_path(path) as tmp, disk_full_errors(path):
-            tmp.write_bytes(png)
+        if path is not None:
+            with atomic_path(path) as tmp, disk_full_errors(path):
+                tmp.write_bytes(png)
         return seconds
 
     def __enter__(self):
@@ -100,14 +108,14 @@ def main() -> None:
     sys.stdout = sys.stderr  # nothing printed may corrupt the answers
     while True:
         try:
-            fn, args, kwargs = pickle.load(jobs)
+            fn, args, kwargs, draws = pickle.load(jobs)
         except EOFError:
-            return
+            os._exit(0)  # every answer is sent: no interpreter teardown to wait for
         t0 = time.perf_counter()
         try:
-            png = io.BytesIO()
-            fn(png, *args, **kwargs)
-            answer = (True, (time.perf_counter() - t0, png.getvalue()))
+            png = io.BytesIO() if draws else None
+            fn(*((png,) if draws else ()), *args, **kwargs)
+            answer = (True, (time.perf_counter() - t0, png.getvalue() if draws else None))
         except Exception as exc:  # sent back, raised there
             answer = (False, exc)
         pickle.dump(answer, answers, pickle.HIGHEST_PROTOCOL)

@@ -149,15 +149,19 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
 
         with timings.stage("exact field"):
             sizer = ExactSizer(ExactField.from_inputs(inputs))
+    if drawer is not None:
+        from rasterfield.plot import coast_lines, draw_frame, make_frame, size_range_km
+
+        # mesh.png's frame is made while gmsh meshes, the mesh drawn into it after
+        drawer.prepare("frame of mesh.png", make_frame, "mesh", grid.crs,
+                       window or geometry.bounds, coast_lines(geometry), True,
+                       size_range_km(size, grid.crs), window is not None)
     mesh = mesh_sea(geometry, size, grid, stage / layout.MESH_MSH, background=background,
                     algorithm=algorithm, files=src, timings=timings, exact=sizer,
                     size_at=size_at)
     if drawer is not None:
-        from rasterfield.plot import plot_mesh, size_range_km
-
-        drawer.submit("figure", plot_mesh, stage / layout.MESH_PNG, mesh.xy, mesh.triangles,
-                      grid.crs, geometry, window, quality=mesh.quality,
-                      size_range=size_range_km(size, grid.crs),
+        drawer.submit("figure", draw_frame, stage / layout.MESH_PNG, "mesh", mesh.xy,
+                      mesh.triangles, quality=mesh.quality,
                       title=f"mesh of {config.path.name} ({len(mesh.triangles):,} triangles)")
     with timings.stage("report"):
         edges = mesh.edges()

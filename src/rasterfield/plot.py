@@ -24,6 +24,10 @@ LAND = "0.82"
 QUALITY_LINE = 0.3
 """gamma below which a triangle is marked as poor on the quality histogram."""
 
+EDGE_INK = (0.12, 0.3)
+"""Mesh edges drawn into a mesh image (:func:`edge_image`): black at this opacity per pixel of
+edge length in a pixel, up to the second value (where edges are denser than the pixels)."""
+
 
 def plot_size(path, size: np.ndarray, grid: Grid, coastlines=None, max_pixels: int = 1500, *,
               title: str | None = None, size_range: tuple[float, float] | None = None):
@@ -75,7 +79,7 @@ def plot_size(path, size: np.ndarray, grid: Grid, coastlines=None, max_pixels: i
 
 
 def plot_mesh(path, xy: np.ndarray, triangles: np.ndarray, crs, geometry=None, window=None,
-              edges_below: int = 100_000, *, quality: np.ndarray | None = None,
+              edges_below: int = 2_000, *, quality: np.ndarray | None = None,
               title: str | None = None, size_range: tuple[float, float] | None = None):
     """PNG of a triangle mesh, each triangle coloured by log10 of its circumradius in km (as the
     paper's Figures 3-8), with the coast curves drawn and, given ``quality``, a histogram of
@@ -95,8 +99,10 @@ def plot_mesh(path, xy: np.ndarray, triangles: np.ndarray, crs, geometry=None, w
     window : (xmin, ymin, xmax, ymax), optional
         Zoom (CRS units): only triangles with their centroid inside are drawn.
     edges_below : int
-        Triangle edges are drawn when fewer triangles than this are shown; from this many on,
-        the triangles are drawn as an image (:func:`triangle_image`) at the figure's pixels.
+        Fewer triangles than this are drawn as polygons with their edges; from this many on,
+        as an image of the triangles (:func:`triangle_image`) and their edges
+        (:func:`edge_image`) at the figure's pixels (matplotlib draws one path per polygon:
+        0.25 s of a figure of 38,000 triangles).
     quality : ndarray (m,), optional
         gmsh's gamma per triangle (1 = equilateral); shown as a histogram with a line at
         :data:`QUALITY_LINE`, over all triangles (not only the window's).
@@ -113,62 +119,147 @@ def plot_mesh(path, xy: np.ndarray, triangles: np.ndarray, crs, geometry=None, w
     -----
     Land and anything else not meshed shows the grey background. The circumradius of an
     equilateral triangle of edge h is h / sqrt(3): a mesh that follows a size field h exactly
-    shows colours 0.24 (log10 sqrt 3) below the size map's.
+    shows colours 0.24 (log10 sqrt 3) below the size map's. The figure is a
+    :class:`MeshFigure` drawn at once; ``rasterfield mesh`` makes its frame while gmsh meshes.
     """
-    km = _km_per_unit(crs)
-    a, b, c = (xy[triangles[:, k]] for k in range(3))
-    la, lb, lc = (np.hypot(*(q - r).T) for q, r in ((b, c), (c, a), (a, b)))
-    area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
-                        - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
-    radius_km = la * lb * lc / (4 * np.maximum(area, np.finfo(float).tiny)) * km
-    xmin, ymin = xy.min(axis=0)
-    xmax, ymax = xy.max(axis=0)
-    shown = np.ones(len(triangles), bool)
-    if window is not None:
-        xmin, ymin, xmax, ymax = (float(v) for v in window)
-        centre = (a + b + c) / 3
-        shown = ((centre[:, 0] >= xmin) & (centre[:, 0] <= xmax)
-                 & (centre[:, 1] >= ymin) & (centre[:, 1] <= ymax))
-    box = tuple(v * km for v in (xmin, ymin, xmax, ymax))
-    height = min(max(8 * (ymax - ymin) / max(xmax - xmin, np.finfo(float).tiny), 2.0), 16.0)
-    fig = _figure(8 + (3.5 if quality is not None else 0), height + 0.8, 150)
-    if quality is not None:
-        ax, hist = fig.subplots(1, 2, gridspec_kw={"width_ratios": [8, 3]})
-    else:
-        ax, hist = fig.add_subplot(), None
-    ax.set_facecolor(LAND)
-    image = None
-    if shown.any():
-        colour = np.log10(radius_km[shown])
-        kw = dict(vmin=colour.min(), vmax=colour.max())
-        if size_range is not None:
-            kw = dict(vmin=math.log10(size_range[0]), vmax=math.log10(size_range[1]))
-        if shown.sum() < edges_below:
-            im = ax.tripcolor(xy[:, 0] * km, xy[:, 1] * km, triangles[shown],
-                              facecolors=colour, cmap="viridis", edgecolors="k",
-                              linewidth=0.05, rasterized=True, **kw)
-        else:  # no edges drawn: an image of the triangles, filled at the figure's pixels
-            image = im = ax.imshow(np.full((1, 1), np.nan), origin="upper",
-                                   extent=(box[0], box[2], box[1], box[3]),
-                                   cmap="viridis", interpolation="nearest", **kw)
-        fig.colorbar(im, ax=ax, shrink=0.8, label="log10 circumradius (km)")
-    if geometry is not None:
-        coast = [piece.xy * km for piece in geometry.pieces if piece.kind == "coast"]
-        _draw_lines(ax, coast, 0.4)
-    _frame(ax, box, crs, km)
-    if image is not None:
-        ax.apply_aspect()
-        pos = ax.get_position()
-        width, height = fig.get_size_inches() * fig.dpi
-        pixels = (max(1, round(pos.height * height)), max(1, round(pos.width * width)))
-        image.set_data(triangle_image(xy * km, triangles[shown], colour, box, pixels))
-    ax.set_title(title or f"Mesh: {int(shown.sum()):,} triangles"
-                          + (" in the window" if window is not None else "")
-                          + "; grey: land, not meshed", fontsize=9)
-    if hist is not None:
-        _quality_histogram(hist, np.asarray(quality, dtype=float))
-    _save(fig, path, tight=True)
-    return fig
+    box = window if window is not None else (*xy.min(axis=0), *xy.max(axis=0))
+    frame = MeshFigure(crs, box, coast_lines(geometry), quality is not None, size_range,
+                       window is not None)
+    return frame.draw(path, xy, triangles, edges_below, quality=quality, title=title)
+
+
+_FRAMES: dict = {}
+"""Frames made by :func:`make_frame`, by key, until :func:`draw_frame` draws them."""
+
+
+def make_frame(key, *args, **kwargs) -> None:
+    """A :class:`MeshFigure` of ``args`` kept under ``key`` (in the drawing process of
+    ``rasterfield mesh``, while gmsh meshes)."""
+    _FRAMES[key] = MeshFigure(*args, **kwargs)
+
+
+def draw_frame(path, key, *args, **kwargs):
+    """:meth:`MeshFigure.draw` of the frame made under ``key``."""
+    return _FRAMES.pop(key).draw(path, *args, **kwargs)
+
+
+def coast_lines(geometry) -> list:
+    return [p.xy for p in geometry.pieces if p.kind == "coast"] if geometry is not None else []
+
+
+class MeshFigure:
+    """:func:`plot_mesh` in two steps: the frame (figure, axes, colour bar, coast, labels, and
+    the tight bounding box from one draw), which needs no mesh, then :meth:`draw` with the mesh
+    (one more draw). ``box`` (CRS units) is the extent shown; ``window``: only the triangles
+    with their centroid in it are drawn. With ``size_range`` None the colours span the
+    triangles' and the box is measured when the figure is saved."""
+
+    def __init__(self, crs, box, coast=(), quality: bool = False, size_range=None,
+                 window: bool = False):
+        from matplotlib.cm import ScalarMappable
+        from matplotlib.colors import Normalize
+
+        self.km = km = _km_per_unit(crs)
+        self.bounds = xmin, ymin, xmax, ymax = tuple(float(v) for v in box)
+        self.window = window
+        self.box = tuple(v * km for v in self.bounds)
+        height = min(max(8 * (ymax - ymin) / max(xmax - xmin, np.finfo(float).tiny), 2.0), 16.0)
+        self.fig = fig = _figure(8 + (3.5 if quality else 0), height + 0.8, 150)
+        if quality:
+            self.ax, self.hist = fig.subplots(1, 2, gridspec_kw={"width_ratios": [8, 3]})
+        else:
+            self.ax, self.hist = fig.add_subplot(), None
+        self.ax.set_facecolor(LAND)
+        self.norm = Normalize(*(math.log10(v) for v in size_range)) if size_range else Normalize()
+        self.colour_bar = fig.colorbar(ScalarMappable(self.norm, "viridis"), ax=self.ax,
+                                       shrink=0.8, label="log10 circumradius (km)")
+        _draw_lines(self.ax, [xy * km for xy in coast], 0.4)
+        _frame(self.ax, self.box, crs, km)
+        self.ax.apply_aspect()
+        self.bbox = None
+        if size_range:
+            # titles of the length they will have, for the tight bounding box
+            self.ax.set_title("Mesh of 0,000,000 triangles; grey: land, not meshed", fontsize=9)
+            if self.hist is not None:
+                self.hist.set_title("Element quality: min 0.000, mean 0.000", fontsize=9)
+                self.hist.set_xlabel(HIST_XLABEL)
+            fig.canvas.draw()
+            self.bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(0.15)
+
+    def draw(self, path, xy, triangles, edges_below: int = 2_000, *, quality=None,
+             title=None):
+        """Draw the mesh into the frame and save it to ``path`` (a file name, or a binary file
+        object); returns the figure."""
+        km, ax, fig = self.km, self.ax, self.fig
+        a, b, c = (xy[triangles[:, k]] for k in range(3))
+        la, lb, lc = (np.hypot(*(q - r).T) for q, r in ((b, c), (c, a), (a, b)))
+        area = 0.5 * np.abs((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                            - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+        radius_km = la * lb * lc / (4 * np.maximum(area, np.finfo(float).tiny)) * km
+        shown = np.ones(len(triangles), bool)
+        if self.window:
+            xmin, ymin, xmax, ymax = self.bounds
+            centre = (a + b + c) / 3
+            shown = ((centre[:, 0] >= xmin) & (centre[:, 0] <= xmax)
+                     & (centre[:, 1] >= ymin) & (centre[:, 1] <= ymax))
+        if shown.any():
+            colour = np.log10(radius_km[shown])
+            if not self.norm.scaled():
+                self.norm.vmin, self.norm.vmax = colour.min(), colour.max()
+            box = self.box
+            if shown.sum() < edges_below:
+                ax.tripcolor(xy[:, 0] * km, xy[:, 1] * km, triangles[shown], facecolors=colour,
+                             cmap="viridis", norm=self.norm, edgecolors="k", linewidth=0.05,
+                             rasterized=True)
+            else:  # images of the triangles and their edges, at the figure's pixels
+                pos = ax.get_position()
+                width, height = fig.get_size_inches() * fig.dpi
+                pixels = (max(1, round(pos.height * height)), max(1, round(pos.width * width)))
+                extent = (box[0], box[2], box[1], box[3])
+                ax.imshow(triangle_image(xy * km, triangles[shown], colour, box, pixels),
+                          origin="upper", extent=extent, cmap="viridis", norm=self.norm,
+                          interpolation="nearest")
+                ink = np.zeros((*pixels, 4))
+                ink[..., 3] = np.minimum(EDGE_INK[0] * edge_image(
+                    xy * km, triangles[shown], box, pixels), EDGE_INK[1])
+                ax.imshow(ink, origin="upper", extent=extent, interpolation="nearest")
+                ax.set_xlim(box[0], box[2])
+                ax.set_ylim(box[1], box[3])
+        ax.set_title(title or f"Mesh: {int(shown.sum()):,} triangles"
+                              + (" in the window" if self.window else "")
+                              + "; grey: land, not meshed", fontsize=9)
+        if self.hist is not None:
+            _quality_histogram(self.hist, np.asarray(quality, dtype=float))
+        if self.bbox is None:
+            _save(fig, path, tight=True)
+        else:
+            _save(fig, path, tight=self.bbox)
+        return fig
+
+
+def edge_image(xy: np.ndarray, triangles: np.ndarray, box, shape: tuple[int, int]) -> np.ndarray:
+    """Length of the triangles' edges in each pixel (in pixels; each edge once), sampled every
+    half pixel at most. ``box`` and ``shape`` as for :func:`triangle_image`: pixel (r, c)
+    covers x in [c, c + 1), y in [r, r + 1) of pixel coordinates, row 0 at ymax."""
+    ny, nx = shape
+    xmin, ymin, xmax, ymax = box
+    p = np.column_stack([(np.asarray(xy[:, 0], float) - xmin) * (nx / (xmax - xmin)),
+                         (ymax - np.asarray(xy[:, 1], float)) * (ny / (ymax - ymin))])
+    ends = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]],
+                                   triangles[:, [2, 0]]]), axis=1).astype(np.int64)
+    # each edge once (by a key of its two nodes: np.unique over rows sorts far slower)
+    key = np.unique(ends[:, 0] * len(xy) + ends[:, 1])
+    e = np.column_stack([key // len(xy), key % len(xy)])
+    a, d = p[e[:, 0]], p[e[:, 1]] - p[e[:, 0]]
+    length = np.hypot(*d.T)
+    n = np.maximum(1, np.ceil(2 * length)).astype(np.int64)
+    edge = np.repeat(np.arange(len(e)), n)
+    t = (np.arange(len(edge)) - np.repeat(np.cumsum(n) - n, n) + 0.5) / n[edge]
+    c = np.floor(a[edge, 0] + t * d[edge, 0]).astype(np.int64)
+    r = np.floor(a[edge, 1] + t * d[edge, 1]).astype(np.int64)
+    inside = (c >= 0) & (c < nx) & (r >= 0) & (r < ny)
+    return np.bincount(r[inside] * nx + c[inside], weights=(length / n)[edge][inside],
+                       minlength=nx * ny).reshape(ny, nx)
 
 
 def triangle_image(xy: np.ndarray, triangles: np.ndarray, values: np.ndarray, box,
@@ -296,13 +387,16 @@ def _figure(width, height, dpi):
 
 def _save(fig, path, tight):
     """Write the figure to ``path`` atomically, or into ``path`` where it is a binary file
-    object (the drawing process draws into memory, :mod:`rasterfield._drawer`)."""
-    bbox = "tight" if tight else None
+    object (the drawing process draws into memory, :mod:`rasterfield._drawer`). ``tight``:
+    True crops to the tight bounding box (one more draw), or a box (inches) measured before."""
+    # (zlib's level 1: a third of the encoding time of its default 6, files 10-20% larger)
+    kw = {"format": "png", "bbox_inches": "tight" if tight is True else tight or None,
+          "pil_kwargs": {"compress_level": 1}}
     if hasattr(path, "write"):
-        fig.savefig(path, format="png", bbox_inches=bbox)
+        fig.savefig(path, **kw)
         return
     with atomic_path(path) as tmp, disk_full_errors(path):
-        fig.savefig(tmp, format="png", bbox_inches=bbox)
+        fig.savefig(tmp, **kw)
 
 
 def size_range_km(size: np.ndarray, crs) -> tuple[float, float]:
@@ -444,6 +538,9 @@ def _log_counts(ax):
     ax.yaxis.set_minor_formatter(LogFormatter(labelOnlyBase=False))
 
 
+HIST_XLABEL = "gamma (1 = equilateral)"
+
+
 def _quality_histogram(ax, quality):
     """Histogram of gamma in [0, 1] (log counts) with the :data:`QUALITY_LINE`."""
     ax.hist(quality, bins=np.linspace(0, 1, 51), color="0.4")
@@ -454,7 +551,7 @@ def _quality_histogram(ax, quality):
     ax.text(QUALITY_LINE + 0.02, 0.97, f"{poor:,} below {QUALITY_LINE} ({share:.2%})",
             transform=ax.get_xaxis_transform(), fontsize=7, color="tab:red", va="top")
     ax.set_xlim(0, 1)
-    ax.set_xlabel("gamma (1 = equilateral)")
+    ax.set_xlabel(HIST_XLABEL)
     ax.set_ylabel("triangles")
     low = f"min {quality.min():.3f}, " if len(quality) else ""
     ax.set_title(f"Element quality: {low}mean {quality.mean() if len(quality) else 0:.3f}",
