@@ -645,7 +645,7 @@ class LandCaps:
         xy = np.column_stack([x.ravel(), y.ravel()])
         cap = np.full(len(xy), np.inf)
         for w, tree in zip(self.widths, self._trees):
-            np.minimum(cap, w + CAP_GRADE * tree.query(xy)[0], out=cap)
+            np.minimum(cap, w + CAP_GRADE * tree.query(xy, workers=-1)[0], out=cap)
         return cap.reshape(x.shape)
 
     def capped(self, size_at):
