@@ -354,10 +354,12 @@ def test_a_feature_reaching_past_its_band_window_is_treated_whole_in_a_grown_win
 
 
 STRAIT_ISLE = shapely.box(5500, 2150, 6500, 2800)   # 150 m off the mainland's coast
+# land 40 m wide up to y = 3000, then tapering to a point at y = 3500 (4.6 degrees)
+NEEDLE = shapely.Polygon([(3980, 1990), (4020, 1990), (4020, 3000), (4000, 3500), (3980, 3000)])
 
 
 def _member_scene():
-    main = shapely.union_all([shapely.box(-1000, -1000, 11000, 2000), SPIKE, CAPE])
+    main = shapely.union_all([shapely.box(-1000, -1000, 11000, 2000), SPIKE, CAPE, NEEDLE])
     return [main, STRAIT_ISLE]
 
 
@@ -383,15 +385,21 @@ def test_thin_land_of_a_set_member_is_kept_with_a_size_cap_at_its_width():
         200 * 350)
     kept = [f for f in found if f["kind"] == "member_land"]
     assert kept and all(not f["removed"] and f["names"] == ["main"] for f in kept)
-    assert min(f["width"] for f in kept) == pytest.approx(40.0, rel=0.1)
+    spike = [f for f in kept if shapely.contains_xy(SPIKE, f["x"], f["y"])]
+    assert min(f["width"] for f in spike) == pytest.approx(40.0, rel=0.1)
+    # the needle stays land where it is at least as wide as the smallest size on the coast
+    # (30 m: up to y = 3125), its tip beyond goes
+    assert shapely.intersection(sea, shapely.box(3985, 2100, 4015, 3000)).area == 0
+    tip = shapely.intersection(NEEDLE, shapely.box(3900, 3250, 4100, 3500))
+    assert shapely.intersection(sea, tip).area == pytest.approx(tip.area, rel=0.02)
     # the cap: the width at the spike's coast, growing by CAP_GRADE with the distance to it
     caps = LandCaps(found)
     w = caps.widths[0]
-    x = np.array([2020.0, 2020.0 + 300.0, 2000.0, 9000.0])
-    y = np.array([3000.0, 3000.0, 3500.0 + 100.0, 9000.0])
-    expected = w + CAP_GRADE * np.array([0.0, 300.0, 100.0,
-                                         np.hypot(9000 - 2020, 9000 - 3500)])
-    assert caps.at(x, y) == pytest.approx(expected, abs=2.0)
+    assert 30.0 <= w <= 40.0
+    x = np.array([2020.0, 2020.0 + 300.0, 2000.0])
+    y = np.array([3000.0, 3000.0, 3500.0 + 100.0])
+    d = np.array([0.0, 300.0, 100.0])
+    assert caps.at(x, y) == pytest.approx(w + CAP_GRADE * d, abs=2.0)
     # land thinner than the smallest size on the coast is removed as before
     _, coarse = remove_thin_features(sea_of(land), size_at(S), DOMAIN, coasts,
                                      straits=[(np.array([0]), np.array([1]), S)])
@@ -414,14 +422,44 @@ def test_thin_land_of_a_strait_side_is_meshed_at_its_width_without_slivers(tmp_p
     thin = report["geometry"]["thin_features"]
     assert thin["member_land_left"] >= 1 and thin["size_caps"]
     xy, triangles = read_msh(tmp_path / "out" / "mesh.msh")[:2]
-    # the spike is in the mesh: nodes along its tip and its sides, none inside it
-    on_tip = (np.abs(xy[:, 1] - 3500) < 1.0) & (np.abs(xy[:, 0] - 2000) <= 20.5)
-    assert on_tip.sum() >= 1
-    inside = shapely.contains_xy(SPIKE.buffer(-1.0), xy[:, 0], xy[:, 1])
-    assert not inside.any()
+    # the spike is in the mesh: nodes along its sides and near its tip, none inside it and no
+    # triangle over it (removed, it would be sea)
+    sides = (np.abs(np.abs(xy[:, 0] - 2000) - 20) < 1.0) & (xy[:, 1] > 2100) & (xy[:, 1] < 3400)
+    assert sides.sum() >= 20
+    assert xy[np.abs(xy[:, 0] - 2000) <= 25, 1][xy[np.abs(xy[:, 0] - 2000) <= 25, 1] < 3600].max(
+        ) >= 3495
+    # (away from its base, where the spline rounds the mainland's corners by a few metres)
+    body = shapely.box(1982, 2050, 2018, 3480)
+    centre = xy[triangles].mean(axis=1)
+    assert not shapely.contains_xy(body, xy[:, 0], xy[:, 1]).any()
+    assert not shapely.contains_xy(body, centre[:, 0], centre[:, 1]).any()
     # edges beside it follow the cap (40 m at its coast), not the 200 m of the coast field
     a, b = xy[triangles[:, 0]], xy[triangles[:, 1]]
     mid = (a + b) / 2
     near = shapely.dwithin(SPIKE, shapely.points(mid), 10.0)
     assert near.sum() > 50
     assert np.median(np.hypot(*(b - a)[near].T)) < 60.0
+
+
+def test_land_caps_equal_a_brute_force_over_every_point_and_class():
+    from scipy.spatial.distance import cdist
+
+    from rasterfield.coastclean import RADIUS_STEP
+
+    rng = np.random.default_rng(1)
+    found = [{"kind": "member_land", "points": rng.uniform(0, 1000, (150, 2)),
+              "widths": rng.uniform(5, 60, 150)} for _ in range(2)] + [{"kind": "land"}]
+    caps = LandCaps(found)
+    points = np.vstack([f["points"] for f in found[:2]])
+    widths = np.concatenate([f["widths"] for f in found[:2]])
+    # each point capped at the narrowest width of its class (widths RADIUS_STEP apart)
+    group = np.floor(np.log(widths) / np.log(RADIUS_STEP))
+    floor = {g: widths[group == g].min() for g in np.unique(group)}
+    w = np.array([floor[g] for g in group])
+    xy = rng.uniform(-500, 1500, (4000, 2))
+    expected = (w + CAP_GRADE * cdist(xy, points)).min(axis=1)
+    assert caps.at(xy[:, 0], xy[:, 1]) == pytest.approx(expected, rel=1e-12)
+    s = rng.uniform(1, 400, len(xy))
+    capped = caps.capped(lambda x, y: s)(xy[:, 0], xy[:, 1])
+    assert capped == pytest.approx(np.minimum(s, expected), rel=1e-12)
+    assert (capped < s).sum() > 100 and (capped == s).sum() > 100

@@ -191,7 +191,7 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
     ladder = np.append(lo * RADIUS_STEP ** np.arange(steps), top)
     # thin land of set members is kept down to the smallest size the field asks on the coast
-    members = (set().union(*(a | b for a, b, _ in protected)), float(np.min(coast_size)))
+    members = (set().union(*(a | b for a, b, _ in protected)), float(np.min(coast_size)), mitre)
     args = (mitre, box, size_at, tree, protected, members, coastlines)
     for i, base in enumerate(ladder):
         # Radius r treats the coast where it is the largest radius below half the size, up to
@@ -339,8 +339,8 @@ def _grown(parts, r):
 def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, members, coastlines,
            edge_tree, out):
     """Remove the parts that are features (not a strait's water, not a neck of land, not thin
-    land of a set member: ``members`` is the set of their positions and the smallest width
-    kept) from the sea; returns the sea and ``out`` with a record of each."""
+    land of a set member: ``members`` is the set of their positions, the smallest width kept
+    and the mitre limit) from the sea; returns the sea and ``out`` with a record of each."""
     accept = []
     for part, p, s, (on_coast, ring_xy), touched in zip(
             parts, rep, smallest, _old_coast(parts, edge_tree, r), _touched(parts, tree, r)):
@@ -358,7 +358,9 @@ def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, members, co
                   "y": p.y, "area": part.area, "extent": extent, "size": float(s), "radius": r,
                   "removed": not (neck or member), "names": names}
         if member:
-            record.update(width=width, points=ring_xy[on_coast])
+            tips, points, widths = _thin_land(part, sea, ring_xy[on_coast], *members[1:], r)
+            accept += tips
+            record.update(width=width, points=points, widths=widths, tips_removed=len(tips))
         out.append(record)
         if record["removed"]:
             accept.append(part)
@@ -381,6 +383,41 @@ def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, members, co
     sea = shapely.MultiPolygon([p for p in shapely.get_parts(sea)
                                 if isinstance(p, shapely.Polygon) and p.area > 0])
     return (sea.geoms[0] if len(sea.geoms) == 1 else sea), out
+
+
+def _thin_land(part, sea, coast_xy, floor, mitre, r):
+    """For thin land of a set member that is kept: its tips narrower than ``floor`` (to remove:
+    a tapering tip left a bevel 0.14 m wide under a size of 5 m, and a sliver, on the thin
+    islands of GSHHS i Sunda), and the local width of the land at its coast points, from
+    ``floor`` up to 2 r (the land within ``floor`` of a point is wider than 2 rho where an
+    opening of radius rho keeps it). Mitred openings, as for the features: they give back every
+    corner up to the mitre limit. Returns ``(tips, points, widths)``."""
+    x0, y0, x1, y1 = part.bounds
+    m = 2 * r + floor
+    land = _valid(shapely.difference(shapely.box(x0 - m, y0 - m, x1 + m, y1 + m), sea))
+    join = {"join_style": "mitre", "mitre_limit": mitre}
+
+    def opened(rho):
+        return _valid(shapely.buffer(shapely.buffer(land, -rho, **join), rho, **join))
+
+    wide = opened(floor / 2)
+    tips = []
+    for piece in shapely.get_parts(_overlay(shapely.difference, land, wide, r)):
+        # a tip meets the wider land once (a neck twice: removing it would cut the land)
+        if piece.area > math.pi * (NOISE * floor) ** 2 and shapely.intersects(
+                piece, part) and len(shapely.get_parts(
+                shapely.intersection(piece.boundary, wide.buffer(NOISE * floor)))) <= 1:
+            tips.append(piece)
+    points = shapely.points(coast_xy)
+    widths = np.full(len(coast_xy), float(floor))
+    rho = floor / 2 * RADIUS_STEP
+    while rho < r:
+        kept = opened(rho)
+        if kept.is_empty:
+            break
+        widths[shapely.dwithin(kept, points, floor)] = 2 * rho
+        rho *= RADIUS_STEP
+    return tips, coast_xy, widths
 
 
 def _necks(sea, eroded, r, edge_tree) -> np.ndarray:
@@ -616,43 +653,66 @@ def _segments(lines) -> np.ndarray:
 
 class LandCaps:
     """Size caps around the thin land of set members that :func:`remove_thin_features` kept
-    (its ``"member_land"`` records): the size is at most w + CAP_GRADE d, d the distance to the
-    coast of a kept part of width w, so that the mesh resolves the land it keeps. The parts are
-    taken in classes of widths RADIUS_STEP apart, each capped at its narrowest width (gmsh: one
-    Distance and one Threshold field per class, :func:`rasterfield.gmsh_driver.mesh_sea`)."""
+    (its ``"member_land"`` records): the size is at most w + CAP_GRADE d, d the distance to a
+    coast point of the kept land and w the land's local width there, so that the mesh resolves
+    the land it keeps. The points are taken in classes of widths RADIUS_STEP apart, each capped
+    at its narrowest width (gmsh: one Distance and one Threshold field per class,
+    :func:`rasterfield.gmsh_driver.mesh_sea`)."""
 
     def __init__(self, found):
         kept = [f for f in found if f["kind"] == "member_land"]
-        by_class = {}
-        for f in kept:
-            by_class.setdefault(math.floor(math.log(f["width"]) / math.log(RADIUS_STEP)),
-                                []).append(f)
-        self.widths = [min(f["width"] for f in fs) for _, fs in sorted(by_class.items())]
-        self.points = [np.unique(np.vstack([f["points"] for f in fs]), axis=0)
-                       for _, fs in sorted(by_class.items())]
+        points = np.vstack([f["points"] for f in kept]) if kept else np.empty((0, 2))
+        widths = np.concatenate([f["widths"] for f in kept]) if kept else np.empty(0)
+        # a point found at several radii keeps its narrowest width
+        points, inverse = np.unique(points, axis=0, return_inverse=True)
+        narrowest = np.full(len(points), np.inf)
+        np.minimum.at(narrowest, inverse.ravel(), widths)
+        group = np.floor(np.log(narrowest) / math.log(RADIUS_STEP)).astype(np.int64)
+        self.widths = [float(narrowest[group == g].min()) for g in np.unique(group)]
+        self.points = [points[group == g] for g in np.unique(group)]
         self._trees = None
 
     def __bool__(self) -> bool:
         return bool(self.widths)
 
-    def at(self, x, y) -> np.ndarray:
-        """The cap at points (arrays of equal shape; inf where there is none)."""
+    def at(self, x, y, below=None) -> np.ndarray:
+        """The cap at points (arrays of equal shape; inf where there is none). With ``below``
+        (the size there, same shape) the cap is computed only where it can be smaller: within
+        (below - narrowest width) / CAP_GRADE of a point of the kept land, found by one bounded
+        query per octave of that reach (the mesh report's 270,000 edges of tuned Indonesia
+        asked all classes at every edge: 6.4 s); inf elsewhere."""
         from scipy.spatial import cKDTree
 
         if self._trees is None:
             self._trees = [cKDTree(p) for p in self.points]
+            self._any = cKDTree(np.vstack(self.points))
         x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
         xy = np.column_stack([x.ravel(), y.ravel()])
         cap = np.full(len(xy), np.inf)
+        todo = np.arange(len(xy))
+        if below is not None:
+            reach = (np.ravel(np.broadcast_to(below, x.shape)) - min(self.widths)) / CAP_GRADE
+            octave = np.floor(np.log2(np.maximum(reach, 1e-300)))
+            near = np.zeros(len(xy), bool)
+            for o in np.unique(octave[reach > 0]):
+                sel = np.flatnonzero((octave == o) & (reach > 0))
+                d = self._any.query(xy[sel], distance_upper_bound=2.0 ** (o + 1), workers=-1)[0]
+                near[sel[d < reach[sel]]] = True
+            todo = np.flatnonzero(near)
         for w, tree in zip(self.widths, self._trees):
-            np.minimum(cap, w + CAP_GRADE * tree.query(xy, workers=-1)[0], out=cap)
+            cap[todo] = np.minimum(cap[todo], w + CAP_GRADE * tree.query(xy[todo],
+                                                                           workers=-1)[0])
         return cap.reshape(x.shape)
 
     def capped(self, size_at):
         """``size_at`` with the caps applied (itself when there are none)."""
         if not self:
             return size_at
-        return lambda x, y: np.minimum(size_at(x, y), self.at(x, y))
+
+        def at(x, y):
+            s = np.asarray(size_at(x, y), float)
+            return np.minimum(s, self.at(x, y, s))
+        return at
 
     def summary(self) -> list[dict]:
         """JSON-ready: width and points of each class."""

@@ -197,7 +197,8 @@ def _removed_summary(removed: list[dict], corner_angle) -> dict:
         "buffer_errors_refused": sum(f["kind"] == "buffer_error" for f in removed),
         "member_land_left": sum(f["kind"] == "member_land" for f in removed),
         "largest": done[0] if done else None,
-        "first": [{k: v for k, v in f.items() if k != "points"} for f in removed[:20]],
+        "first": [{k: v for k, v in f.items() if k not in ("points", "widths")}
+                  for f in removed[:20]],
     }
 
 
@@ -823,7 +824,7 @@ def _spacing(points, owner, arc, segments, curves: _Curves, tree, size, grid,
     s = bilinear(size, grid, points[:, 0], points[:, 1])
     floor = grid.resolution / 10
     if caps:
-        cap = caps.at(points[:, 0], points[:, 1])
+        cap = caps.at(points[:, 0], points[:, 1], np.maximum(s, floor))
         s, floor = np.minimum(s, cap), np.minimum(floor, cap)
     gap = np.full(len(points), np.inf)
     # by blocks of points: where sizes are hundreds of km, every segment is within reach of
@@ -864,7 +865,7 @@ def coarsen_pieces(pieces, surfaces, size, grid, coarsen: float,
     xy = np.vstack(original)
     s = bilinear(size, grid, xy[:, 0], xy[:, 1])
     if caps:
-        s = np.minimum(s, caps.at(xy[:, 0], xy[:, 1]))
+        s = np.minimum(s, caps.at(xy[:, 0], xy[:, 1], s))
     gamma0 = np.split(s, np.cumsum([len(p) for p in original])[:-1])
     factor = np.where(coast, coarsen, 0.0)
     todo = np.flatnonzero(coast & (factor > 0))
