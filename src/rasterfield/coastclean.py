@@ -30,10 +30,11 @@ candidate, and it is removed only when
 - it is not thin land of a set member (a spit, a thin island of a strait's side or a group):
   the field measures its strait from that shore, so peeling it away leaves the strait without
   its shore in the mesh (a spit 22 m wide and 1.5 km long of the Icarian group, GSHHS i, under
-  sizes of 40-80 m). It is kept, and the size near it capped at its width (:class:`LandCaps`),
-  so that the mesh resolves it. Corners the closing cuts (at most about 3 r long, against
-  12-85 r for the thin land found on the paper's domains) and land thinner than the smallest
-  size on the coast go as before.
+  sizes of 40-80 m). It is kept, its tips narrower than the smallest size on the coast cut
+  off, and the size near it capped at its local width (:class:`LandCaps`), so that the mesh
+  resolves it. Corners the closing cuts (at most about 3 r long, against 12-85 r for the thin
+  land found on the paper's domains) and land thinner than the smallest size on the coast on
+  average go as before.
 
 Everywhere else the coast comes back as it was, to the buffer's own rounding (GEOS simplifies
 its input by 1% of the radius), so the coast outside removed features moves by the coarsening
@@ -358,9 +359,10 @@ def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, members, co
                   "y": p.y, "area": part.area, "extent": extent, "size": float(s), "radius": r,
                   "removed": not (neck or member), "names": names}
         if member:
-            tips, points, widths = _thin_land(part, sea, ring_xy[on_coast], *members[1:], r)
+            tips, widths = _thin_land(part, sea, ring_xy[on_coast], *members[1:], r)
             accept += tips
-            record.update(width=width, points=points, widths=widths, tips_removed=len(tips))
+            record.update(width=width, points=ring_xy[on_coast], widths=widths,
+                          tips_removed=len(tips))
         out.append(record)
         if record["removed"]:
             accept.append(part)
@@ -391,7 +393,7 @@ def _thin_land(part, sea, coast_xy, floor, mitre, r):
     islands of GSHHS i Sunda), and the local width of the land at its coast points, from
     ``floor`` up to 2 r (the land within ``floor`` of a point is wider than 2 rho where an
     opening of radius rho keeps it). Mitred openings, as for the features: they give back every
-    corner up to the mitre limit. Returns ``(tips, points, widths)``."""
+    corner up to the mitre limit. Returns ``(tips, widths)``."""
     x0, y0, x1, y1 = part.bounds
     m = 2 * r + floor
     land = _valid(shapely.difference(shapely.box(x0 - m, y0 - m, x1 + m, y1 + m), sea))
@@ -417,7 +419,7 @@ def _thin_land(part, sea, coast_xy, floor, mitre, r):
             break
         widths[shapely.dwithin(kept, points, floor)] = 2 * rho
         rho *= RADIUS_STEP
-    return tips, coast_xy, widths
+    return tips, widths
 
 
 def _necks(sea, eroded, r, edge_tree) -> np.ndarray:
