@@ -192,7 +192,7 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
     ladder = np.append(lo * RADIUS_STEP ** np.arange(steps), top)
     # thin land of set members is kept down to the smallest size the field asks on the coast
-    members = (set().union(*(a | b for a, b, _ in protected)), float(np.min(coast_size)), mitre)
+    members = (set().union(*(a | b for a, b, _ in protected)), float(np.min(coast_size)))
     args = (mitre, box, size_at, tree, protected, members, coastlines)
     for i, base in enumerate(ladder):
         # Radius r treats the coast where it is the largest radius below half the size, up to
@@ -318,7 +318,7 @@ def _treat(sea, r, kind, mitre, box, size_at, tree, protected, members, coastlin
             "size": float(s), "radius": r, "removed": False, "names": []}
            for part, p, s in zip(parts[bogus], rep[bogus], smallest[bogus])]
     parts, rep, smallest = parts[~bogus], rep[~bogus], smallest[~bogus]
-    sea, out = _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, members,
+    sea, out = _apply(sea, r, kind, mitre, box, parts, rep, smallest, tree, protected, members,
                       coastlines, edge_tree, out)
     if again is not None:
         sea, more = _treat(sea, r, kind, mitre, box, size_at, tree, protected, members,
@@ -337,11 +337,11 @@ def _grown(parts, r):
     return shapely.union_all(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
 
 
-def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, members, coastlines,
-           edge_tree, out):
+def _apply(sea, r, kind, mitre, box, parts, rep, smallest, tree, protected, members,
+           coastlines, edge_tree, out):
     """Remove the parts that are features (not a strait's water, not a neck of land, not thin
-    land of a set member: ``members`` is the set of their positions, the smallest width kept
-    and the mitre limit) from the sea; returns the sea and ``out`` with a record of each."""
+    land of a set member: ``members`` is the set of their positions and the smallest width
+    kept) from the sea; returns the sea and ``out`` with a record of each."""
     accept = []
     for part, p, s, (on_coast, ring_xy), touched in zip(
             parts, rep, smallest, _old_coast(parts, edge_tree, r), _touched(parts, tree, r)):
@@ -359,7 +359,7 @@ def _apply(sea, r, kind, box, parts, rep, smallest, tree, protected, members, co
                   "y": p.y, "area": part.area, "extent": extent, "size": float(s), "radius": r,
                   "removed": not (neck or member), "names": names}
         if member:
-            tips, widths = _thin_land(part, sea, ring_xy[on_coast], *members[1:], r)
+            tips, widths = _thin_land(part, sea, ring_xy[on_coast], members[1], mitre, r)
             accept += tips
             record.update(width=width, points=ring_xy[on_coast], widths=widths,
                           tips_removed=len(tips))

@@ -147,6 +147,11 @@ class SeaGeometry:
     strips: dict = field(default_factory=lambda: {"strips": 1})
     points: tuple[int, int] | None = None
 
+    def _coast_points(self) -> tuple[int, int]:
+        """Coast points as read and kept, over the coast pieces as they are now."""
+        coast = [p for p in self.pieces if p.kind == "coast"]
+        return int(sum(p.points_in for p in coast)), int(sum(len(p.xy) for p in coast))
+
     def ring_xy(self, ring: list[int]) -> np.ndarray:
         """Closed coordinate array of a ring (first point repeated last)."""
         return _join([self.pieces[k].xy for k in ring])
@@ -162,8 +167,7 @@ class SeaGeometry:
     def summary(self) -> dict:
         """JSON-ready counts for the mesh report."""
         coast = [p for p in self.pieces if p.kind == "coast"]
-        points_in, kept = self.points or (int(sum(p.points_in for p in coast)),
-                                          int(sum(len(p.xy) for p in coast)))
+        points_in, kept = self.points or self._coast_points()
         return {
             "bounds": list(self.bounds),
             "surfaces": len(self.surfaces),
@@ -600,14 +604,15 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int) -> SeaGeometry:
     share = np.concatenate([[0.0], np.cumsum(work.sum(axis=axis))]) / total
     edges = np.linspace(lo, hi, n + 1)
     width = (hi - lo) / strips
-    boundary = shapely.boundary(sea)
+    rings = shapely.get_rings(shapely.get_parts(sea))
+    shore = (shapely.boundary(sea), rings, shapely.STRtree(rings))
     at = []
     for j in range(1, strips):
         middle = float(np.interp(j / strips, share, edges))
         offsets = np.linspace(-CUT_SEARCH, CUT_SEARCH, CUT_CANDIDATES) * width
         for c in middle + offsets[np.argsort(np.abs(offsets), kind="stable")]:
             if (at[-1] if at else lo) + width / 4 < c < hi - width / 4 and _cut_ok(
-                    sea, boundary, axis, float(c), geometry.bounds, size_at):
+                    sea, shore, axis, float(c), geometry.bounds, size_at):
                 at.append(float(c))
                 break
     if not at:
@@ -620,23 +625,21 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int) -> SeaGeometry:
              if isinstance(p, shapely.Polygon) and p.area > 0]
     pieces, surfaces = split_rings(polys, geometry.bounds, (axis, at))
     _names_from(pieces, geometry.pieces, geometry.bounds)
-    coast = [p for p in geometry.pieces if p.kind == "coast"]
     return replace(geometry, pieces=pieces, surfaces=surfaces,
                    strips={**info, "strips": len(at) + 1, "axis": "xy"[axis], "at": at},
-                   points=(int(sum(p.points_in for p in coast)),
-                           int(sum(len(p.xy) for p in coast))))
+                   points=geometry._coast_points())
 
 
-def _cut_ok(sea, boundary, axis, c, bounds, size_at) -> bool:
-    """Whether the line ``axis`` = c crosses the sea as :func:`cut_strips` asks."""
+def _cut_ok(sea, shore, axis, c, bounds, size_at) -> bool:
+    """Whether the line ``axis`` = c crosses the sea as :func:`cut_strips` asks; ``shore``:
+    the sea's boundary, its rings and their STRtree."""
+    boundary, rings, tree = shore
     a, b = bounds[1 - axis], bounds[3 - axis]
     line = shapely.LineString([(c, a), (c, b)] if axis == 0 else [(a, c), (b, c)])
     runs = [g for g in shapely.get_parts(shapely.intersection(sea, line))
             if isinstance(g, shapely.LineString) and g.length > 0]
     if not runs:
         return False
-    rings = shapely.get_rings(shapely.get_parts(sea))
-    tree = shapely.STRtree(rings)
     direction = np.eye(2)[1 - axis]
     for run in runs:
         ends = shapely.get_coordinates(run)[[0, -1]]

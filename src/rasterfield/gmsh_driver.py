@@ -383,9 +383,10 @@ def _caps(gmsh, caps, background: int | None, size_max: float) -> int:
 
     f = gmsh.model.mesh.field
     fields = [background] if background is not None else []
-    for w, points in zip(caps.widths, caps.points):
-        tags = [gmsh.model.geo.addPoint(x, y, 0.0) for x, y in points]
-        gmsh.model.geo.synchronize()
+    per_class = [[gmsh.model.geo.addPoint(x, y, 0.0) for x, y in points]
+                 for points in caps.points]
+    gmsh.model.geo.synchronize()
+    for w, tags in zip(caps.widths, per_class):
         distance = f.add("Distance")
         f.setNumbers(distance, "PointsList", tags)
         threshold = f.add("Threshold")

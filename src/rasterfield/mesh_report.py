@@ -36,6 +36,7 @@ from rasterfield.config import Config
 from rasterfield.geometry import SeaGeometry
 from rasterfield.grid import Grid
 from rasterfield.nesting import read_levels
+from rasterfield.quality import edge_keys, unique_edges
 from rasterfield.timing import format_timings
 
 SECTIONS_PER_FIELD = 8
@@ -82,20 +83,8 @@ class Mesh:
 
     def edges(self) -> np.ndarray:
         """Unique edges (e, 2) of the triangles, as node index pairs (smaller first)."""
-        key, n = _edge_keys(self.triangles)
-        key = key[np.r_[True, key[1:] != key[:-1]]] if key.size else key
-        return np.column_stack([key // n, key % n])
+        return unique_edges(self.triangles)
 
-
-def _edge_keys(triangles) -> tuple[np.ndarray, int]:
-    """Every triangle edge as one integer, ``smaller node * n + larger``, sorted (as the node
-    pairs would be), and ``n``: deduplicated by hand from there, since np.unique on 10^5-10^6
-    integers took 70x a sort (numpy 2.4), and with ``axis=0`` longer still."""
-    t = np.asarray(triangles).astype(np.int64, copy=False)
-    a = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
-    b = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
-    n = max(int(t.max(initial=0)) + 1, 1)
-    return np.sort(np.minimum(a, b) * n + np.maximum(a, b)), n
 
 def boundary_crossings(xy: np.ndarray, edges: np.ndarray):
     """Pairs of boundary edges that cross or overlap: ``(lines, a, b)``, the edges as shapely
@@ -594,7 +583,7 @@ a step of the field (a cut-off without ``[size] gradation``), which no mesher gr
 
 def _outer_edges(triangles, coast_edges) -> np.ndarray:
     """The edges of one triangle only that are not coast edges (the open boundary)."""
-    key, n = _edge_keys(triangles)
+    key, n = edge_keys(triangles)
     change = key[1:] != key[:-1]
     once = key[np.r_[True, change] & np.r_[change, True]] if key.size else key
     outer = np.column_stack([once // n, once % n])

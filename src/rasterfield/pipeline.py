@@ -430,7 +430,7 @@ def write_build(config: Config, folder: Path, pos_tolerance: float = 0.01,
     outputs_of` of ``outputs`` and ``plot``) into ``folder`` (a staging folder: no transaction
     here), ``build.json`` last with the manifest of the others.
 
-    ``drawer``: where size.png is drawn after this returns (``drawer.submit(stage, fn,
+    ``drawer``: where size.png is drawn after this returns (``drawer.submit(stage, fn, path,
     *args, **kwargs)``: ``rasterfield mesh`` draws it in its drawing process,
     :class:`rasterfield._drawer.Drawer`, while gmsh meshes); build.json is then written
     without size.png's manifest entry, which the caller adds with :func:`record_files` once

@@ -17,6 +17,7 @@ import numpy as np
 from rasterfield.grid import Grid, sphere_radius
 from rasterfield.io._atomic import atomic_path
 from rasterfield.io._diskfull import disk_full_errors
+from rasterfield.quality import unique_edges
 
 LAND = "0.82"
 """Grey of land (and of anything not meshed)."""
@@ -144,6 +145,7 @@ def draw_frame(path, key, *args, **kwargs):
 
 
 def coast_lines(geometry) -> list:
+    """The coast pieces' points of a sea geometry (none for None), for :class:`MeshFigure`."""
     return [p.xy for p in geometry.pieces if p.kind == "coast"] if geometry is not None else []
 
 
@@ -171,8 +173,8 @@ class MeshFigure:
             self.ax, self.hist = fig.add_subplot(), None
         self.ax.set_facecolor(LAND)
         self.norm = Normalize(*(math.log10(v) for v in size_range)) if size_range else Normalize()
-        self.colour_bar = fig.colorbar(ScalarMappable(self.norm, "viridis"), ax=self.ax,
-                                       shrink=0.8, label="log10 circumradius (km)")
+        fig.colorbar(ScalarMappable(self.norm, "viridis"), ax=self.ax, shrink=0.8,
+                     label="log10 circumradius (km)")
         _draw_lines(self.ax, [xy * km for xy in coast], 0.4)
         _frame(self.ax, self.box, crs, km)
         self.ax.apply_aspect()
@@ -230,10 +232,7 @@ class MeshFigure:
                               + "; grey: land, not meshed", fontsize=9)
         if self.hist is not None:
             _quality_histogram(self.hist, np.asarray(quality, dtype=float))
-        if self.bbox is None:
-            _save(fig, path, tight=True)
-        else:
-            _save(fig, path, tight=self.bbox)
+        _save(fig, path, tight=True if self.bbox is None else self.bbox)
         return fig
 
 
@@ -245,11 +244,7 @@ def edge_image(xy: np.ndarray, triangles: np.ndarray, box, shape: tuple[int, int
     xmin, ymin, xmax, ymax = box
     p = np.column_stack([(np.asarray(xy[:, 0], float) - xmin) * (nx / (xmax - xmin)),
                          (ymax - np.asarray(xy[:, 1], float)) * (ny / (ymax - ymin))])
-    ends = np.sort(np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]],
-                                   triangles[:, [2, 0]]]), axis=1).astype(np.int64)
-    # each edge once (by a key of its two nodes: np.unique over rows sorts far slower)
-    key = np.unique(ends[:, 0] * len(xy) + ends[:, 1])
-    e = np.column_stack([key // len(xy), key % len(xy)])
+    e = unique_edges(triangles)
     a, d = p[e[:, 0]], p[e[:, 1]] - p[e[:, 0]]
     length = np.hypot(*d.T)
     n = np.maximum(1, np.ceil(2 * length)).astype(np.int64)

@@ -15,6 +15,24 @@ SLIVER_GAMMA = 0.3
 """Triangles below this gamma count as slivers in the report (issue 13's target)."""
 
 
+def edge_keys(triangles) -> tuple[np.ndarray, int]:
+    """Every triangle edge as one integer, ``smaller node * n + larger``, sorted (as the node
+    pairs would be), and ``n``: deduplicated by hand from there, since np.unique on 10^5-10^6
+    integers took 70x a sort (numpy 2.4), and with ``axis=0`` longer still."""
+    t = np.asarray(triangles).astype(np.int64, copy=False)
+    a = np.concatenate([t[:, 0], t[:, 1], t[:, 2]])
+    b = np.concatenate([t[:, 1], t[:, 2], t[:, 0]])
+    n = max(int(t.max(initial=0)) + 1, 1)
+    return np.sort(np.minimum(a, b) * n + np.maximum(a, b)), n
+
+
+def unique_edges(triangles) -> np.ndarray:
+    """Unique edges (e, 2) of the triangles, as node index pairs (smaller first), sorted."""
+    key, n = edge_keys(triangles)
+    key = key[np.r_[True, key[1:] != key[:-1]]] if key.size else key
+    return np.column_stack([key // n, key % n])
+
+
 def _edge_lengths(xy: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Lengths (m, 3) of the edges opposite each triangle's three corners (CRS units)."""
     p = np.asarray(xy, np.float64)[np.asarray(triangles)]
