@@ -9,7 +9,7 @@ import shapely
 from conftest import read_msh, write_coast, write_config
 
 from rasterfield.config import ConfigError, load_config
-from rasterfield.geometry import CUT_ANGLE, SeaGeometry, cut_strips, split_rings
+from rasterfield.geometry import CUT_ANGLE, STRIP_EACH, SeaGeometry, cut_strips, split_rings
 from rasterfield.meshing import run_mesh
 
 CRS = "EPSG:32634"
@@ -50,6 +50,23 @@ def test_a_cut_crosses_the_coast_steeply_or_is_not_made(slope, cut):
     cuts = [p for p in out.pieces if p.kind == "cut"]
     assert len(cuts) == 2 and np.array_equal(cuts[0].xy, cuts[1].xy[::-1])
     assert np.allclose(cuts[0].xy[:, 0], c)
+
+
+def test_auto_cuts_one_strip_per_strip_each_triangles_of_equal_work():
+    sea = sliced_sea(0.3)
+    pieces, surfaces = split_rings([sea], BOUNDS)
+    geometry = SeaGeometry(BOUNDS, pieces, surfaces)
+    size = 100.0
+    expected = sea.area * 4 / (np.sqrt(3) * size ** 2)  # about 116,000 triangles
+    out = cut_strips(geometry, lambda x, y: np.full(np.shape(x), size), "auto")
+    n = int(np.ceil(expected / STRIP_EACH))
+    assert n >= 10 and out.strips["strips"] == n and len(out.surfaces) == n
+    polys = [shapely.Polygon(out.ring_xy(rings[0]), [out.ring_xy(r) for r in rings[1:]])
+             for rings in out.surfaces]
+    assert shapely.union_all(polys).symmetric_difference(sea).area < 1e-6 * sea.area
+    # equal work: equal areas under a uniform size
+    areas = np.array([p.area for p in polys])
+    assert np.allclose(areas, sea.area / n, rtol=0.02)
 
 
 def test_too_small_a_sea_is_not_cut():
@@ -101,7 +118,7 @@ def test_strips_mesh_conforming_with_the_triangles_of_the_uncut_sea(scene):
     assert 0.8 <= west / (len(tri) - west) <= 1.25
 
 
-@pytest.mark.parametrize("value", [0, 1.5, "2", True])
+@pytest.mark.parametrize("value", [0, 65, 1.5, "2", "Auto", True])
 def test_bad_strips_is_a_clear_error(tmp_path, value):
     from conftest import toml_value
 
@@ -112,5 +129,5 @@ def test_bad_strips_is_a_clear_error(tmp_path, value):
                        fields=[{"name": "c", "criterion": "proximity", "f_min": 0.0,
                                 "f_max": 1000.0, "size_min": 100.0, "size_max": 500.0}],
                        extra=f"\n[mesh]\nstrips = {toml_value(value)}\n")
-    with pytest.raises(ConfigError, match=r"bad.toml: \[mesh\]: strips must be a whole number"):
+    with pytest.raises(ConfigError, match=r'bad.toml: \[mesh\]: strips must be "auto" or a whole number'):
         load_config(cfg)

@@ -37,6 +37,8 @@ class GridConfig:
 
 
 DEFAULT_FINEST_DIVISOR = 32
+MAX_STRIPS = 64
+"""The most strips ``[mesh] strips`` may ask for (:func:`rasterfield.geometry.cut_strips`)."""
 """``[grid] finest`` defaults to the resolution over this (5 nested levels: 200 m -> 6.25 m)."""
 
 
@@ -112,10 +114,11 @@ class MeshConfig:
     min_island_area: float | None = None
     coarsen: float = 0.5
     corner_angle: float = 30.0
-    strips: int = 2
+    strips: int | str = "auto"
     """The sea is cut into this many strips of equal work, meshed in parallel
-    (:func:`rasterfield.geometry.cut_strips`): a fixed number, not the machine's cores, so that
-    a config gives the same mesh on every machine; 1 turns it off."""
+    (:func:`rasterfield.geometry.cut_strips`); ``"auto"``: one per STRIP_EACH expected
+    triangles. Not the machine's cores, so that a config gives the same mesh on every machine;
+    1 turns it off."""
 
 
 @dataclass(frozen=True)
@@ -394,10 +397,12 @@ def _bathymetry(b: dict, where: str, base: Path) -> dict:
 def _mesh(m: dict, where: str) -> MeshConfig:
     _known(m, {"bounds", "algorithm", "min_island_area", "coarsen", "corner_angle", "strips"},
            where, "[mesh]")
-    strips = m.get("strips", 2)
-    if not isinstance(strips, int) or isinstance(strips, bool) or not 1 <= strips <= 64:
-        raise ConfigError(f"{where}: [mesh]: strips must be a whole number from 1 to 64 (the "
-                          f"sea is cut into that many strips meshed in parallel), got {strips!r}")
+    strips = m.get("strips", "auto")
+    if strips != "auto" and (not isinstance(strips, int) or isinstance(strips, bool)
+                             or not 1 <= strips <= MAX_STRIPS):
+        raise ConfigError(f"{where}: [mesh]: strips must be \"auto\" or a whole number from 1 "
+                          f"to {MAX_STRIPS} (the sea is cut into that many strips meshed in "
+                          f"parallel), got {strips!r}")
     return MeshConfig(
         strips=strips,
         bounds=_box(m, "bounds", where, "[mesh]"),

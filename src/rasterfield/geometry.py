@@ -20,12 +20,14 @@ Every length is in CRS units, every area in CRS units squared.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 import shapely
 
 from rasterfield.coastclean import CORNER_ANGLE, LandCaps, coast_moved, remove_thin_features
+from rasterfield.config import MAX_STRIPS
 from rasterfield.grid import Grid, bilinear
 
 ISLAND_FACTOR = 4.0
@@ -40,6 +42,13 @@ they are one stretch of coast that merely bends (a corner of 60 degrees gives 2)
 
 STRIP_TRIANGLES = 20_000
 """A sea expected to hold fewer triangles than this is not cut (gmsh meshes it in about 0.3 s)."""
+
+STRIP_EACH = 10_000
+"""``strips = "auto"`` cuts one strip per this many expected triangles (at most MAX_STRIPS).
+gmsh's time per triangle grows with the surface (one thread, a unit square under a smooth
+MathEval size: 11 us per triangle in strips of 5,000, 15-16 in strips of 20,000, 22 for one
+surface of 81,000, 29 for one of 324,000), so strips pay even on one core, besides meshing on
+every core."""
 
 CUT_ANGLE = 60.0
 """A cut crosses the coast at no less than this (degrees), the coast taken over the local size
@@ -209,7 +218,7 @@ def _removed_summary(removed: list[dict], corner_angle) -> dict:
 def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
                  min_island_area: float | None = None, coarsen: float = 0.5,
                  straits=(), corner_angle: float | None = CORNER_ANGLE, mesh_size_at=None,
-                 strips: int = 1,
+                 strips: int | str = 1,
                  keep=()) -> SeaGeometry:
     """The sea of the mesh domain, checked and coarsened.
 
@@ -244,7 +253,7 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         (set members: a field was asked for them), unless the treatment left less than
         :data:`PIECE_FLOOR` of them; ``islands_kept_as_members`` counts those kept below the
         threshold, ``members_lost`` names those the treatment left below the floor.
-    strips : int
+    strips : int or "auto"
         The sea is cut into this many strips of about equal work (:func:`cut_strips`), the last
         step; 1: not cut.
 
@@ -570,9 +579,11 @@ def _straighten(xy: np.ndarray) -> np.ndarray:
     return xy[np.concatenate([[True], turn, [True]])]
 
 
-def cut_strips(geometry: SeaGeometry, size_at, strips: int) -> SeaGeometry:
-    """The sea cut into ``strips`` strips of about equal work, for gmsh to mesh in parallel
-    (one surface per thread); ``geometry`` itself where it is not cut (``strips`` says why).
+def cut_strips(geometry: SeaGeometry, size_at, strips: int | str) -> SeaGeometry:
+    """The sea cut into ``strips`` strips of about equal work (``"auto"``: one per STRIP_EACH
+    expected triangles), for gmsh to mesh in parallel (one surface per thread) and in smaller
+    surfaces, which it meshes faster; ``geometry`` itself where it is not cut (``strips`` says
+    why).
 
     The work is the expected number of triangles, 4 / (sqrt 3 s^2) per unit area of sea, on a
     lattice of WORK_SAMPLES points a side. The cuts are straight lines across the longer side
@@ -584,7 +595,7 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int) -> SeaGeometry:
     coast is cut at the crossings only (no point moves), so each strip's 1D mesh meets its
     neighbour's on the shared line.
     """
-    if strips < 2:
+    if strips == 1:
         return geometry
     xmin, ymin, xmax, ymax = geometry.bounds
     axis = 0 if xmax - xmin >= ymax - ymin else 1
@@ -601,11 +612,13 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int) -> SeaGeometry:
     if total < STRIP_TRIANGLES:
         geometry.strips = {**info, "reason": f"fewer than {STRIP_TRIANGLES:,} triangles expected"}
         return geometry
+    if strips == "auto":
+        strips = min(MAX_STRIPS, math.ceil(total / STRIP_EACH))
     share = np.concatenate([[0.0], np.cumsum(work.sum(axis=axis))]) / total
     edges = np.linspace(lo, hi, n + 1)
     width = (hi - lo) / strips
     rings = shapely.get_rings(shapely.get_parts(sea))
-    shore = (shapely.boundary(sea), rings, shapely.STRtree(rings))
+    shore = (_segment_tree(rings), rings, shapely.STRtree(rings))
     at = []
     for j in range(1, strips):
         middle = float(np.interp(j / strips, share, edges))
@@ -632,8 +645,8 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int) -> SeaGeometry:
 
 def _cut_ok(sea, shore, axis, c, bounds, size_at) -> bool:
     """Whether the line ``axis`` = c crosses the sea as :func:`cut_strips` asks; ``shore``:
-    the sea's boundary, its rings and their STRtree."""
-    boundary, rings, tree = shore
+    an STRtree of the sea's boundary segments, its rings and their STRtree."""
+    segments, rings, tree = shore
     a, b = bounds[1 - axis], bounds[3 - axis]
     line = shapely.LineString([(c, a), (c, b)] if axis == 0 else [(a, c), (b, c)])
     runs = [g for g in shapely.get_parts(shapely.intersection(sea, line))
@@ -666,9 +679,19 @@ def _cut_ok(sea, shore, axis, c, bounds, size_at) -> bool:
         if len(t):
             points = shapely.line_interpolate_point(run, t)
             xy = shapely.get_coordinates(points)
-            if (shapely.distance(points, boundary) < 0.5 * size_at(xy[:, 0], xy[:, 1])).any():
+            if segments.query(points, predicate="dwithin",
+                              distance=0.5 * size_at(xy[:, 0], xy[:, 1])).size:
                 return False
     return True
+
+
+def _segment_tree(rings) -> shapely.STRtree:
+    """An STRtree of the rings' segments (one two-point line each): a distance to the shore
+    asked of it visits the segments near the point, not every vertex of a ring."""
+    xy = [shapely.get_coordinates(r) for r in rings]
+    ends = np.stack([np.concatenate([p[:-1] for p in xy]), np.concatenate([p[1:] for p in xy])],
+                    axis=1)
+    return shapely.STRtree(shapely.linestrings(ends))
 
 
 def _names_from(pieces, named, bounds) -> None:

@@ -110,7 +110,7 @@ class ExactSizer:
 
 def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, background="pos",
              algorithm="frontal", files=None, timings=None, exact=None, proximity=None,
-             size_at=None) -> Mesh:
+             size_at=None, on_mesh=None) -> Mesh:
     """Mesh a sea geometry with gmsh and write it to ``path`` (gmsh .msh 4.1, atomically).
 
     Parameters
@@ -135,6 +135,9 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
     size_at : callable, optional
         ``size_at(x, y)``: the size gmsh meshes with, for the sliver report (default: the
         build's nested levels in ``files``, else the base grid).
+    on_mesh : callable, optional
+        ``on_mesh(mesh)``, called with the final mesh as soon as it is read back, before the
+        sliver report and the write (the caller draws it meanwhile).
 
     Raises
     ------
@@ -196,6 +199,8 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                 gmsh.model.mesh.optimize("Relocate2D")
             bar.update()
         mesh = _read_mesh(gmsh, curve_piece, geometry)
+        if on_mesh is not None and len(mesh.triangles):
+            on_mesh(mesh)
         if len(mesh.triangles):
             optimised = quality_report(mesh.xy, mesh.triangles)
             # the sites only where there are slivers (their search reads the nested levels)

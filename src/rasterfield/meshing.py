@@ -156,13 +156,15 @@ def _mesh(config, src: Path, stage: Path, background, algorithm, window, export,
         drawer.prepare("frame of mesh.png", make_frame, "mesh", grid.crs,
                        window or geometry.bounds, coast_lines(geometry), True,
                        size_range_km(size, grid.crs), window is not None)
-    mesh = mesh_sea(geometry, size, grid, stage / layout.MESH_MSH, background=background,
-                    algorithm=algorithm, files=src, timings=timings, exact=sizer,
-                    size_at=size_at)
-    if drawer is not None:
+
+    def draw(mesh) -> None:  # while the mesh is reported and written
         drawer.submit("figure", draw_frame, stage / layout.MESH_PNG, "mesh", mesh.xy,
                       mesh.triangles, quality=mesh.quality,
                       title=f"mesh of {config.path.name} ({len(mesh.triangles):,} triangles)")
+
+    mesh = mesh_sea(geometry, size, grid, stage / layout.MESH_MSH, background=background,
+                    algorithm=algorithm, files=src, timings=timings, exact=sizer,
+                    size_at=size_at, on_mesh=draw if drawer is not None else None)
     with timings.stage("report"):
         edges = mesh.edges()
         report = {
