@@ -1,5 +1,6 @@
 """Settings of the command-line tool's own processes, made once at its start: numpy's
-transparent-hugepage advice off, and pyogrio imported without pandas and geopandas.
+transparent-hugepage advice off, pyogrio imported without pandas and geopandas, and Python's
+garbage collector run less often.
 
 Hugepages. numpy asks the kernel for huge pages (``madvise(MADV_HUGEPAGE)``) on every large
 array. Where the kernel's ``transparent_hugepage/defrag`` setting is ``madvise`` (a common
@@ -20,10 +21,20 @@ installed. rasterfield reads vector files with ``pyogrio.raw`` only, so the CLI 
 with the first three hidden (rasterfield needs pyproj itself); the modules stay importable
 afterwards, but pyogrio's own ``read_dataframe`` is then unavailable in that process (the CLI
 never calls it). A library user importing rasterfield is not affected.
+
+Garbage collector. A command holds 130,000-150,000 Python objects once numba, scipy, rasterio
+and gmsh are imported, and the collector walks them at each collection of the older generations
+and once more as the interpreter exits. Measured on ``rasterfield mesh`` of the base scene of
+``benchmarks/bench_mesh_peer.py`` (2.2 s): 371 + 34 + 3 collections took 0.13 s with Python's
+thresholds (700, 10, 10), 4 + 0 + 0 took 0.04 s with (50,000, 20, 100); the exit took 0.15-0.2 s
+of which :func:`finish` (``gc.freeze()``: what exists then is left to the exit, which frees it
+without walking it) leaves 0.05 s. The large data are numpy arrays, freed by reference counts,
+not by the collector, so the higher thresholds change no peak memory (mypy does the same).
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import sys
 
@@ -36,6 +47,17 @@ def setup() -> None:
     process may go on to use pyogrio's ``read_dataframe``)."""
     _hugepages_off()
     _light_pyogrio()
+    gc.set_threshold(*GC_THRESHOLDS)
+
+
+GC_THRESHOLDS = (50_000, 20, 100)
+"""Python's collector thresholds in the command's process (its defaults are 700, 10, 10)."""
+
+
+def finish() -> None:
+    """At the end of the command's process: the objects that exist now are frozen, so the
+    interpreter's exit frees them without a collection walking them (0.15 s)."""
+    gc.freeze()
 
 
 def _light_pyogrio() -> None:

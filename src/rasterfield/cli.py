@@ -105,11 +105,24 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from rasterfield import _process, progress
+    """The command line: ``argv`` (default ``sys.argv[1:]``, in the command's own process);
+    returns the exit code."""
+    from rasterfield import _process
+
+    own = argv is None  # the command's own process (console script, python -m)
+    if own:
+        _process.setup()
+    try:
+        return _main(argv)
+    finally:
+        if own:
+            _process.finish()
+
+
+def _main(argv) -> int:
+    from rasterfield import progress
     from rasterfield.transaction import FolderBusy
 
-    if argv is None:  # the command's own process (console script, python -m)
-        _process.setup()
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format="%(asctime)s %(levelname)s %(message)s", datefmt="%H:%M:%S")
