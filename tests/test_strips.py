@@ -25,14 +25,15 @@ def sliced_sea(slope):
     return shapely.box(*BOUNDS).difference(land)
 
 
-@pytest.mark.parametrize("slope, cut", [(0.3, True), (0.7, False)])
+@pytest.mark.parametrize("slope, cut", [(0.3, True), (0.9, True), (1.1, False)])
 def test_a_cut_crosses_the_coast_steeply_or_is_not_made(slope, cut):
     sea = sliced_sea(slope)
     pieces, surfaces = split_rings([sea], BOUNDS)
     geometry = SeaGeometry(BOUNDS, pieces, surfaces)
     size = 100.0
     out = cut_strips(geometry, lambda x, y: np.full(np.shape(x), size), 2)
-    # the coast meets every vertical line through the sea at 90 - atan(slope): 73 or 55 degrees
+    # the coast meets every vertical line through the sea at 90 - atan(slope): 73, 48 or 42
+    # degrees
     assert (90 - np.degrees(np.arctan(slope)) >= CUT_ANGLE) == cut
     assert out.strips["triangles_expected"] == pytest.approx(
         sea.area * 4 / (np.sqrt(3) * size ** 2), rel=0.01)

@@ -653,6 +653,13 @@ def _segments(lines) -> np.ndarray:
     return shapely.linestrings(np.stack([xy[:-1][same], xy[1:][same]], axis=1))
 
 
+def _workers(n: int) -> int:
+    """Threads for a kd-tree query of ``n`` points: every core from 20,000 on, else one (the
+    threads' start costs more than a small query: the cut search of tuned Aegean at N = 20
+    asks 739 of them: 1.08 s with threads, 0.26 s without)."""
+    return -1 if n >= 20_000 else 1
+
+
 class LandCaps:
     """Size caps around the thin land of set members that :func:`remove_thin_features` kept
     (its ``"member_land"`` records): the size is at most w + CAP_GRADE d, d the distance to a
@@ -698,12 +705,13 @@ class LandCaps:
             near = np.zeros(len(xy), bool)
             for o in np.unique(octave[reach > 0]):
                 sel = np.flatnonzero((octave == o) & (reach > 0))
-                d = self._any.query(xy[sel], distance_upper_bound=2.0 ** (o + 1), workers=-1)[0]
+                d = self._any.query(xy[sel], distance_upper_bound=2.0 ** (o + 1),
+                                    workers=_workers(len(sel)))[0]
                 near[sel[d < reach[sel]]] = True
             todo = np.flatnonzero(near)
         for w, tree in zip(self.widths, self._trees):
-            cap[todo] = np.minimum(cap[todo], w + CAP_GRADE * tree.query(xy[todo],
-                                                                           workers=-1)[0])
+            cap[todo] = np.minimum(cap[todo], w + CAP_GRADE * tree.query(
+                xy[todo], workers=_workers(len(todo)))[0])
         return cap.reshape(x.shape)
 
     def capped(self, size_at):

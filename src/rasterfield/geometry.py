@@ -50,15 +50,17 @@ MathEval size: 11 us per triangle in strips of 5,000, 15-16 in strips of 20,000,
 surface of 81,000, 29 for one of 324,000), so strips pay even on one core, besides meshing on
 every core."""
 
-CUT_ANGLE = 60.0
+CUT_ANGLE = 45.0
 """A cut crosses the coast at no less than this (degrees), the coast taken over the local size
-either side of the crossing: the corners it makes are then 60-120 degrees."""
+either side of the crossing: the corners it makes are then 45-135 degrees. (At 60 degrees and
+a search of a quarter strip, none of the 18 cuts "auto" asks on the tuned Aegean at N = 20
+qualified, 3 of 25 on Indonesia; at 45 degrees and CUT_SEARCH 0.45, 3 and 6.)"""
 
-CUT_SEARCH = 0.25
+CUT_SEARCH = 0.45
 """A cut is looked for within this fraction of a strip's width of the place that splits the
 work equally, at CUT_CANDIDATES places, nearest first."""
 
-CUT_CANDIDATES = 41
+CUT_CANDIDATES = 61
 
 WORK_SAMPLES = 400
 """Lattice points per side on which the work (expected triangles) is estimated."""
@@ -617,15 +619,14 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int | str) -> SeaGeometry
     share = np.concatenate([[0.0], np.cumsum(work.sum(axis=axis))]) / total
     edges = np.linspace(lo, hi, n + 1)
     width = (hi - lo) / strips
-    rings = shapely.get_rings(shapely.get_parts(sea))
-    shore = (_segment_tree(rings), rings, shapely.STRtree(rings))
+    shore = _Shore(sea)
     at = []
     for j in range(1, strips):
         middle = float(np.interp(j / strips, share, edges))
         offsets = np.linspace(-CUT_SEARCH, CUT_SEARCH, CUT_CANDIDATES) * width
         for c in middle + offsets[np.argsort(np.abs(offsets), kind="stable")]:
             if (at[-1] if at else lo) + width / 4 < c < hi - width / 4 and _cut_ok(
-                    sea, shore, axis, float(c), geometry.bounds, size_at):
+                    shore, axis, float(c), geometry.bounds, size_at):
                 at.append(float(c))
                 break
     if not at:
@@ -643,55 +644,86 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int | str) -> SeaGeometry
                    points=geometry._coast_points())
 
 
-def _cut_ok(sea, shore, axis, c, bounds, size_at) -> bool:
-    """Whether the line ``axis`` = c crosses the sea as :func:`cut_strips` asks; ``shore``:
-    an STRtree of the sea's boundary segments, its rings and their STRtree."""
-    segments, rings, tree = shore
+class _Shore:
+    """The sea's rings as numpy segments, for :func:`cut_strips` to test many lines quickly
+    (a line's crossings from an STRtree of the segments, arc lengths by interpolation): on
+    the tuned Aegean at N = 20, 18 cuts of 41 candidates each took 3.3 s with shapely's
+    intersection, projection and interpolation on the whole rings (and threaded kd-tree
+    queries for the size caps), 0.59 s so."""
+
+    def __init__(self, sea):
+        xy = [shapely.get_coordinates(r) for r in shapely.get_rings(shapely.get_parts(sea))]
+        self.xy = xy
+        self.a = np.concatenate([p[:-1] for p in xy])
+        self.b = np.concatenate([p[1:] for p in xy])
+        self.ring = np.repeat(np.arange(len(xy)), [len(p) - 1 for p in xy])
+        self.arcs = [np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+                     for p in xy]
+        self.start = np.concatenate([arc[:-1] for arc in self.arcs])
+        self.tree = shapely.STRtree(shapely.linestrings(np.stack([self.a, self.b], axis=1)))
+        self.sea = sea
+        shapely.prepare(sea)
+
+    def runs(self, axis: int, c: float, a: float, b: float):
+        """The stretches of the line ``axis`` = c (from a to b) in the sea: their ends along
+        the line (runs, 2), and the segment and its fraction at each end; None where a vertex
+        of the rings lies on the line."""
+        line = shapely.LineString([(c, a), (c, b)] if axis == 0 else [(a, c), (b, c)])
+        k = self.tree.query(line)
+        u, v = self.a[k, axis], self.b[k, axis]
+        if np.any(u == c) or np.any(v == c):
+            return None
+        k = k[(u - c) * (v - c) < 0]
+        t = (c - self.a[k, axis]) / (self.b[k, axis] - self.a[k, axis])
+        w = self.a[k, 1 - axis] + t * (self.b[k, 1 - axis] - self.a[k, 1 - axis])
+        order = np.argsort(w, kind="stable")
+        w, k, t = w[order], k[order], t[order]
+        mid = (w[:-1] + w[1:]) / 2
+        wet = np.flatnonzero(shapely.contains_xy(
+            self.sea, *((np.full_like(mid, c), mid) if axis == 0 else (mid, np.full_like(mid, c)))))
+        pair = np.stack([wet, wet + 1], axis=1)
+        return w[pair], k[pair], t[pair]
+
+    def around(self, k: int, t: float, d: float) -> np.ndarray:
+        """The points of segment ``k``'s ring at arc length ``d`` before and after the point
+        at fraction ``t`` of the segment, (2, 2)."""
+        arc, xy = self.arcs[self.ring[k]], self.xy[self.ring[k]]
+        at = self.start[k] + t * float(np.hypot(*(self.b[k] - self.a[k])))
+        u = np.array([at - d, at + d]) % arc[-1]
+        return np.column_stack([np.interp(u, arc, xy[:, 0]), np.interp(u, arc, xy[:, 1])])
+
+
+def _cut_ok(shore: _Shore, axis, c, bounds, size_at) -> bool:
+    """Whether the line ``axis`` = c crosses the sea as :func:`cut_strips` asks."""
     a, b = bounds[1 - axis], bounds[3 - axis]
-    line = shapely.LineString([(c, a), (c, b)] if axis == 0 else [(a, c), (b, c)])
-    runs = [g for g in shapely.get_parts(shapely.intersection(sea, line))
-            if isinstance(g, shapely.LineString) and g.length > 0]
-    if not runs:
+    found = shore.runs(axis, c, a, b)
+    if found is None or not len(found[0]):
+        return False
+    ends, seg, frac = found
+    exy = np.empty((*ends.shape, 2))
+    exy[..., axis], exy[..., 1 - axis] = c, ends
+    s_end = size_at(exy[..., 0].ravel(), exy[..., 1].ravel()).reshape(ends.shape)
+    if np.any(ends[:, 1] - ends[:, 0] < 2 * s_end.max(axis=1)):
         return False
     direction = np.eye(2)[1 - axis]
-    for run in runs:
-        ends = shapely.get_coordinates(run)[[0, -1]]
-        s_end = size_at(ends[:, 0], ends[:, 1])
-        if run.length < 2 * s_end.max():
+    edge = (np.abs(ends - a) < 1e-9 * (b - a)) | (np.abs(ends - b) < 1e-9 * (b - a))
+    for j, e in zip(*np.nonzero(~edge)):  # at the domain edge: a right angle
+        # the coast's chords over the local size either side of the crossing
+        v = shore.around(seg[j, e], frac[j, e], s_end[j, e]) - exy[j, e]
+        norm = np.hypot(*v.T)
+        if np.any(norm == 0) or np.any(np.degrees(np.arccos(np.minimum(
+                1.0, np.abs(v @ direction) / np.maximum(norm, 1e-300)))) < CUT_ANGLE):
             return False
-        for (x, y), s in zip(ends, s_end):
-            if abs((x, y)[1 - axis] - a) < 1e-9 * (b - a) or abs((x, y)[1 - axis] - b) < 1e-9 * (
-                    b - a):
-                continue  # at the domain edge: a right angle
-            point = shapely.Point(x, y)
-            ring = rings[tree.query_nearest(point)[0]]
-            t, length = ring.project(point), ring.length
-            for u in (t - s, t + s):
-                q = shapely.get_coordinates(ring.interpolate(u % length))[0]
-                v = q - (x, y)
-                norm = np.hypot(*v)
-                if norm == 0 or np.degrees(np.arccos(min(1.0, abs(v @ direction) / norm))) < (
-                        CUT_ANGLE):
-                    return False
-        # its inside, beyond a size from either end, half a size from any coast
-        s_min = float(s_end.min())
-        t = np.arange(s_end[0], run.length - s_end[1], s_min / 2)
-        if len(t):
-            points = shapely.line_interpolate_point(run, t)
-            xy = shapely.get_coordinates(points)
-            if segments.query(points, predicate="dwithin",
-                              distance=0.5 * size_at(xy[:, 0], xy[:, 1])).size:
+    # the inside of each run, beyond a size from either end, half a size from any coast
+    for (w0, w1), (s0, s1) in zip(ends, s_end):
+        u = np.arange(w0 + s0, w1 - s1, min(s0, s1) / 2)
+        if len(u):
+            xy = np.empty((len(u), 2))
+            xy[:, axis], xy[:, 1 - axis] = c, u
+            if shore.tree.query(shapely.points(xy), predicate="dwithin",
+                                distance=0.5 * size_at(xy[:, 0], xy[:, 1])).size:
                 return False
     return True
-
-
-def _segment_tree(rings) -> shapely.STRtree:
-    """An STRtree of the rings' segments (one two-point line each): a distance to the shore
-    asked of it visits the segments near the point, not every vertex of a ring."""
-    xy = [shapely.get_coordinates(r) for r in rings]
-    ends = np.stack([np.concatenate([p[:-1] for p in xy]), np.concatenate([p[1:] for p in xy])],
-                    axis=1)
-    return shapely.STRtree(shapely.linestrings(ends))
 
 
 def _names_from(pieces, named, bounds) -> None:
