@@ -140,7 +140,8 @@ radius."""
 
 
 def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
-                         corner_angle: float = CORNER_ANGLE) -> tuple[shapely.Geometry, list]:
+                         corner_angle: float = CORNER_ANGLE, keep_member_land: bool = True
+                         ) -> tuple[shapely.Geometry, list]:
     """The sea without the features thinner than the local size and without sharp corners.
 
     Parameters
@@ -160,6 +161,9 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
         pair of its set with itself, and then needs two *different* coastlines of the set.
     corner_angle : float
         Corners sharper than this (degrees), on the sea or the land side, are cut.
+    keep_member_land : bool
+        Keep the thin land of the straits' and groups' coastlines (``"member_land"``, with a
+        size cap at its width: :class:`LandCaps`); False removes it like any other.
 
     Returns
     -------
@@ -192,7 +196,8 @@ def remove_thin_features(sea, size_at, bounds, coastlines=None, straits=(),
     steps = max(0, math.ceil(math.log(top / lo) / math.log(RADIUS_STEP) - 1e-9))
     ladder = np.append(lo * RADIUS_STEP ** np.arange(steps), top)
     # thin land of set members is kept down to the smallest size the field asks on the coast
-    members = (set().union(*(a | b for a, b, _ in protected)), float(np.min(coast_size)))
+    members = (set().union(*(a | b for a, b, _ in protected)) if keep_member_land else set(),
+               float(np.min(coast_size)))
     args = (mitre, box, size_at, tree, protected, members, coastlines)
     for i, base in enumerate(ladder):
         # Radius r treats the coast where it is the largest radius below half the size, up to

@@ -119,6 +119,9 @@ class MeshConfig:
     (:func:`rasterfield.geometry.cut_strips`); ``"auto"``: one per STRIP_EACH expected
     triangles. Not the machine's cores, so that a config gives the same mesh on every machine;
     1 turns it off."""
+    keep_member_land: bool = True
+    """The coast treatment keeps the thin land of the straits' and groups' coastlines, with a
+    size cap at its width (:func:`rasterfield.coastclean.remove_thin_features`)."""
 
 
 @dataclass(frozen=True)
@@ -395,8 +398,12 @@ def _bathymetry(b: dict, where: str, base: Path) -> dict:
 
 
 def _mesh(m: dict, where: str) -> MeshConfig:
-    _known(m, {"bounds", "algorithm", "min_island_area", "coarsen", "corner_angle", "strips"},
-           where, "[mesh]")
+    _known(m, {"bounds", "algorithm", "min_island_area", "coarsen", "corner_angle", "strips",
+               "keep_member_land"}, where, "[mesh]")
+    keep = m.get("keep_member_land", True)
+    if not isinstance(keep, bool):
+        raise ConfigError(f"{where}: [mesh]: keep_member_land must be true or false, got "
+                          f"{keep!r}")
     strips = m.get("strips", "auto")
     if strips != "auto" and (not isinstance(strips, int) or isinstance(strips, bool)
                              or not 1 <= strips <= MAX_STRIPS):
@@ -404,7 +411,7 @@ def _mesh(m: dict, where: str) -> MeshConfig:
                           f"to {MAX_STRIPS} (the sea is cut into that many strips meshed in "
                           f"parallel), got {strips!r}")
     return MeshConfig(
-        strips=strips,
+        strips=strips, keep_member_land=keep,
         bounds=_box(m, "bounds", where, "[mesh]"),
         algorithm=_str(m, "algorithm", where, "[mesh]", choices=("frontal", "delaunay"))
         or "frontal",

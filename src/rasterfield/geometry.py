@@ -220,8 +220,7 @@ def _removed_summary(removed: list[dict], corner_angle) -> dict:
 def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
                  min_island_area: float | None = None, coarsen: float = 0.5,
                  straits=(), corner_angle: float | None = CORNER_ANGLE, mesh_size_at=None,
-                 strips: int | str = 1,
-                 keep=()) -> SeaGeometry:
+                 strips: int | str = 1, keep=(), keep_member_land: bool = True) -> SeaGeometry:
     """The sea of the mesh domain, checked and coarsened.
 
     Parameters
@@ -258,6 +257,9 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     strips : int or "auto"
         The sea is cut into this many strips of about equal work (:func:`cut_strips`), the last
         step; 1: not cut.
+    keep_member_land : bool
+        The treatment keeps the thin land of set members (see
+        :func:`rasterfield.coastclean.remove_thin_features`).
 
     Raises
     ------
@@ -275,7 +277,7 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
     judge = mesh_size_at or size_at
     if corner_angle is not None:
         sea, removed = remove_thin_features(sea_in, judge, bounds, coastlines, straits,
-                                            corner_angle)
+                                            corner_angle, keep_member_land)
     caps = LandCaps(removed)
     polys, islands = drop_small(sea, caps.capped(judge), bounds, min_island_area,
                                 land_shapes(coastlines),

@@ -124,7 +124,8 @@ def mesh_geometry(config, built: dict, size, grid, mesh_size_at=None):
                             straits=strait_sides(config, inputs),
                             corner_angle=config.mesh.corner_angle or None,
                             mesh_size_at=mesh_size_at,
-                            keep=named(inputs.sets), strips=config.mesh.strips)
+                            keep=named(inputs.sets), strips=config.mesh.strips,
+                            keep_member_land=config.mesh.keep_member_land)
     return inputs, geometry, dropped
 
 
