@@ -37,9 +37,10 @@ class GridConfig:
 
 
 DEFAULT_FINEST_DIVISOR = 32
+"""``[grid] finest`` defaults to the resolution over this (5 nested levels: 200 m -> 6.25 m)."""
+
 MAX_STRIPS = 64
 """The most strips ``[mesh] strips`` may ask for (:func:`rasterfield.geometry.cut_strips`)."""
-"""``[grid] finest`` defaults to the resolution over this (5 nested levels: 200 m -> 6.25 m)."""
 
 
 @dataclass(frozen=True)
