@@ -53,6 +53,18 @@ def test_a_cut_crosses_the_coast_steeply_or_is_not_made(slope, cut):
     assert np.allclose(cuts[0].xy[:, 0], c)
 
 
+@pytest.mark.parametrize("bar, cut", [(60.0, False), (300.0, True)])
+def test_a_cut_crosses_no_land_thinner_than_the_size(bar, cut):
+    # a bar of land across the whole domain, under a size of 100 m: every cut crosses it
+    sea = sliced_sea(0.3).difference(shapely.box(-1000, 12000, 41000, 12000 + bar))
+    pieces, surfaces = split_rings(list(sea.geoms), BOUNDS)
+    geometry = SeaGeometry(BOUNDS, pieces, surfaces)
+    out = cut_strips(geometry, lambda x, y: np.full(np.shape(x), 100.0), 2)
+    assert (out.strips["strips"] == 2) == cut
+    if not cut:
+        assert out is geometry and "land thinner than the size" in out.strips["reason"]
+
+
 def test_auto_cuts_one_strip_per_strip_each_triangles_of_equal_work():
     sea = sliced_sea(0.3)
     pieces, surfaces = split_rings([sea], BOUNDS)
@@ -117,6 +129,21 @@ def test_strips_mesh_conforming_with_the_triangles_of_the_uncut_sea(scene):
     # about equal work either side
     west = (xy[tri, 0].mean(axis=1) < c).sum()
     assert 0.8 <= west / (len(tri) - west) <= 1.25
+
+
+def test_the_mesh_is_the_same_on_one_thread_as_on_two(scene, tmp_path, monkeypatch):
+    # gmsh meshes curves and strips in parallel: the config, not the machine, makes the mesh
+    import rasterfield.gmsh_driver as driver
+
+    cfgs, _ = scene
+    meshes = []
+    for cores in (1, 2):
+        monkeypatch.setattr(driver.os, "cpu_count", lambda: cores)
+        report = run_mesh(cfgs[2], tmp_path / f"cores{cores}", figures=False)
+        assert report["geometry"]["strips"]["strips"] == 2
+        meshes.append(read_msh(tmp_path / f"cores{cores}" / "mesh.msh"))
+    (xy1, tri1, _), (xy2, tri2, _) = meshes
+    assert np.array_equal(xy1, xy2) and np.array_equal(tri1, tri2)
 
 
 @pytest.mark.parametrize("value", [0, 65, 1.5, "2", "Auto", True])

@@ -594,8 +594,8 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int | str) -> SeaGeometry
     of the domain at the places that split it equally, each moved (by up to CUT_SEARCH of a
     strip's width) to the nearest place where every crossing with the coast is steep
     (CUT_ANGLE over the local size either side), every stretch of it through the sea at least
-    twice the local size long, and its inside at least half the local size from any coast; a
-    cut that finds no such place is left out. Below STRIP_TRIANGLES the sea is not cut. The
+    twice the local size long and through land at least the local size, and its inside at
+    least half the local size from any coast; a cut that finds no such place is left out. Below STRIP_TRIANGLES the sea is not cut. The
     coast is cut at the crossings only (no point moves), so each strip's 1D mesh meets its
     neighbour's on the shared line.
     """
@@ -632,7 +632,8 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int | str) -> SeaGeometry
                 at.append(float(c))
                 break
     if not at:
-        geometry.strips = {**info, "reason": "no cut crosses the coast steeply enough"}
+        geometry.strips = {**info, "reason": "no line crosses the coast steeply enough, clear of "
+                                             "it and of land thinner than the size"}
         return geometry
     bounds = [lo, *at, hi]
     boxes = [shapely.box(*((a, ymin, b, ymax) if axis == 0 else (xmin, a, xmax, b)))
@@ -706,6 +707,10 @@ def _cut_ok(shore: _Shore, axis, c, bounds, size_at) -> bool:
     exy[..., axis], exy[..., 1 - axis] = c, ends
     s_end = size_at(exy[..., 0].ravel(), exy[..., 1].ravel()).reshape(ends.shape)
     if np.any(ends[:, 1] - ends[:, 0] < 2 * s_end.max(axis=1)):
+        return False
+    # the land between two runs at least the local size across (a cut 600 m from the tip of a
+    # land wedge, under a size of 7 km, left a sliver there on the tuned Indonesia at N = 20)
+    if np.any(ends[1:, 0] - ends[:-1, 1] < np.maximum(s_end[1:, 0], s_end[:-1, 1])):
         return False
     direction = np.eye(2)[1 - axis]
     edge = (np.abs(ends - a) < 1e-9 * (b - a)) | (np.abs(ends - b) < 1e-9 * (b - a))

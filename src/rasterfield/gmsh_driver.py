@@ -170,15 +170,18 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                 exact.set_curve_sizes(gmsh, curve_piece, geometry, size, grid)
             if geometry.caps:
                 field_tag = _caps(gmsh, geometry.caps, field_tag, float(np.max(size)))
-        # gmsh meshes surfaces in parallel, one per thread (the strips of cut_strips); a
-        # Python size callback would serialise on the GIL
-        threads = 1 if background == "exact" else min(os.cpu_count() or 1,
-                                                      len(geometry.surfaces))
+        # gmsh meshes curves and surfaces in parallel, one per thread (the surfaces: the
+        # strips of cut_strips), the same mesh on any number of threads (tested); a Python
+        # size callback would serialise on the GIL. The 1D mesh of the tuned Arctic at N = 20
+        # took 4.5 s on one thread, 2.7 s on two.
+        cores = 1 if background == "exact" else os.cpu_count() or 1
+        threads = min(cores, len(geometry.surfaces))
         for name, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
                             ("General.NumThreads", threads), ("Mesh.MaxNumThreads2D", threads),
                             ("Mesh.MeshSizeFromCurvature", 0),
                             ("Mesh.MeshSizeMax", float(np.max(size))),
-                            ("Mesh.MaxNumThreads1D", 1), ("Mesh.Algorithm", ALGORITHMS[algorithm]),
+                            ("Mesh.MaxNumThreads1D", cores),
+                            ("Mesh.Algorithm", ALGORITHMS[algorithm]),
                             ("Mesh.LcIntegrationPrecision", LC_INTEGRATION_PRECISION)):
             gmsh.option.setNumber(name, value)
         # gmsh's logger hands its messages over only after each generate() call, so progress
