@@ -97,16 +97,8 @@ class Drawer:
         return False
 
 
-NICENESS = 10
-"""The drawing process runs this much nicer than its parent: its work before the last figure
-(importing matplotlib, size.png, mesh.png's frame) then takes only what the parent leaves of
-the cores, and the last figure, which the parent waits for, has them all."""
-
-
 def main() -> None:
     """The child: import matplotlib, then run the jobs from stdin until it closes."""
-    if hasattr(os, "nice"):
-        os.nice(NICENESS)
     import matplotlib.backends.backend_agg  # noqa: F401
     import matplotlib.figure  # noqa: F401
 
