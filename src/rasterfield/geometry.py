@@ -45,10 +45,10 @@ STRIP_TRIANGLES = 20_000
 
 STRIP_EACH = 10_000
 """``strips = "auto"`` cuts one strip per this many expected triangles (at most MAX_STRIPS).
-gmsh's time per triangle grows with the surface (one thread, a unit square under a smooth
-MathEval size: 11 us per triangle in strips of 5,000, 15-16 in strips of 20,000, 22 for one
-surface of 81,000, 29 for one of 324,000), so strips pay even on one core, besides meshing on
-every core."""
+gmsh's time per triangle grows with the surface (``benchmarks/bench_gmsh_surfaces.py``: one
+thread, a unit square under a smooth MathEval size, 10-15 us per triangle in strips of 5,000,
+14-15 in strips of 20,000, 19-21 in surfaces of 81,000, 28 in one of 324,000), so strips pay
+even on one core, besides meshing on every core."""
 
 CUT_ANGLE = 45.0
 """A cut crosses the coast at no less than this (degrees), the coast taken over the local size
