@@ -412,23 +412,6 @@ def test_thin_land_of_a_set_member_is_kept_with_a_size_cap_at_its_width():
         SPIKE.buffer(-1).area)
 
 
-@pytest.mark.parametrize("value", ["yes", 1])
-def test_bad_keep_member_land_is_a_clear_error(tmp_path, value):
-    from conftest import toml_value
-
-    from rasterfield.config import ConfigError, load_config
-
-    write_coast(tmp_path / "coast.gpkg", [shapely.box(0, 0, 1000, 1000)], ["c"])
-    cfg = write_config(tmp_path / "bad.toml", {"crs": CRS, "bounds": list(DOMAIN),
-                                               "resolution": 50.0},
-                       {"path": "coast.gpkg", "id": "name"},
-                       fields=[{"name": "c", "criterion": "proximity", "f_min": 0.0,
-                                "f_max": 1000.0, "size_min": 100.0, "size_max": 500.0}],
-                       extra=f"\n[mesh]\nkeep_member_land = {toml_value(value)}\n")
-    with pytest.raises(ConfigError, match=r"bad.toml: \[mesh\]: keep_member_land must be true or"):
-        load_config(cfg)
-
-
 def test_thin_land_of_a_strait_side_is_meshed_at_its_width_without_slivers(tmp_path):
     write_coast(tmp_path / "coast.gpkg", _member_scene(), ["main", "isle"])
     cfg = write_config(

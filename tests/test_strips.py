@@ -146,8 +146,11 @@ def test_the_mesh_is_the_same_on_one_thread_as_on_two(scene, tmp_path, monkeypat
     assert np.array_equal(xy1, xy2) and np.array_equal(tri1, tri2)
 
 
-@pytest.mark.parametrize("value", [0, 65, 1.5, "2", "Auto", True])
-def test_bad_strips_is_a_clear_error(tmp_path, value):
+@pytest.mark.parametrize("key, value, says", [
+    *(("strips", v, 'strips must be "auto" or a whole number') for v in (0, 65, 1.5, "2", "Auto",
+                                                                       True)),
+    *(("keep_member_land", v, "keep_member_land must be true or false") for v in ("yes", 1))])
+def test_bad_mesh_keys_are_a_clear_error(tmp_path, key, value, says):
     from conftest import toml_value
 
     write_coast(tmp_path / "coast.gpkg", [shapely.box(0, 0, 1000, 1000)], ["c"])
@@ -156,6 +159,6 @@ def test_bad_strips_is_a_clear_error(tmp_path, value):
                        {"path": "coast.gpkg", "id": "name"},
                        fields=[{"name": "c", "criterion": "proximity", "f_min": 0.0,
                                 "f_max": 1000.0, "size_min": 100.0, "size_max": 500.0}],
-                       extra=f"\n[mesh]\nstrips = {toml_value(value)}\n")
-    with pytest.raises(ConfigError, match=r'bad.toml: \[mesh\]: strips must be "auto" or a whole number'):
+                       extra=f"\n[mesh]\n{key} = {toml_value(value)}\n")
+    with pytest.raises(ConfigError, match=r"bad.toml: \[mesh\]: " + says):
         load_config(cfg)
