@@ -595,9 +595,9 @@ def cut_strips(geometry: SeaGeometry, size_at, strips: int | str) -> SeaGeometry
     strip's width) to the nearest place where every crossing with the coast is steep
     (CUT_ANGLE over the local size either side), every stretch of it through the sea at least
     twice the local size long and through land at least the local size, and its inside at
-    least half the local size from any coast; a cut that finds no such place is left out. Below STRIP_TRIANGLES the sea is not cut. The
-    coast is cut at the crossings only (no point moves), so each strip's 1D mesh meets its
-    neighbour's on the shared line.
+    least half the local size from any coast; a cut that finds no such place is left out.
+    Below STRIP_TRIANGLES the sea is not cut. The coast is cut at the crossings only (no point
+    moves), so each strip's 1D mesh meets its neighbour's on the shared line.
     """
     if strips == 1:
         return geometry
