@@ -170,17 +170,19 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                 exact.set_curve_sizes(gmsh, curve_piece, geometry, size, grid)
             if geometry.caps:
                 field_tag = _caps(gmsh, geometry.caps, field_tag, float(np.max(size)))
-        # gmsh meshes curves and surfaces in parallel, one per thread (the surfaces: the
-        # strips of cut_strips), the same mesh on any number of threads (tested); a Python
-        # size callback would serialise on the GIL. The 1D mesh of the tuned Arctic at N = 20
-        # took 4.5 s on one thread, 2.7 s on two.
+        # gmsh meshes surfaces in parallel, one per thread (the strips of cut_strips), the
+        # same mesh on any number of threads (tested); a Python size callback would serialise
+        # on the GIL. Curves stay on one thread: on two, the 1D mesh of the tuned Arctic at
+        # N = 20 took 2.7 s instead of 4.5 s, the same mesh, but a Structured background with
+        # Ball refinements failed there with "Wrong mesh element size lc = 0" (test_mesh's
+        # cape and rock): gmsh's fields are not safe to evaluate from two threads.
         cores = 1 if background == "exact" else os.cpu_count() or 1
         threads = min(cores, len(geometry.surfaces))
         for name, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
                             ("General.NumThreads", threads), ("Mesh.MaxNumThreads2D", threads),
                             ("Mesh.MeshSizeFromCurvature", 0),
                             ("Mesh.MeshSizeMax", float(np.max(size))),
-                            ("Mesh.MaxNumThreads1D", cores),
+                            ("Mesh.MaxNumThreads1D", 1),
                             ("Mesh.Algorithm", ALGORITHMS[algorithm]),
                             ("Mesh.LcIntegrationPrecision", LC_INTEGRATION_PRECISION)):
             gmsh.option.setNumber(name, value)
