@@ -279,7 +279,8 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         sea, removed = remove_thin_features(sea_in, judge, bounds, coastlines, straits,
                                             corner_angle, keep_member_land)
     caps = LandCaps(removed)
-    polys, islands = drop_small(sea, caps.capped(judge), bounds, min_island_area,
+    capped = caps.capped(judge)
+    polys, islands = drop_small(sea, capped, bounds, min_island_area,
                                 land_shapes(coastlines),
                                 np.asarray(keep, np.int64),
                                 coastlines.ids if coastlines is not None else ())
@@ -303,7 +304,7 @@ def sea_geometry(coastlines, size: np.ndarray, grid: Grid, bounds=None,
         [p.xy for p in pieces if p.kind == "coast"]) if any(p.kind == "coast" for p in pieces)
         else shapely.LineString(), left_out, size_at, grid.resolution / 2,
         cut=_coast_of(sea, bounds) if removed else None)
-    return cut_strips(geometry, caps.capped(judge), strips)
+    return cut_strips(geometry, capped, strips)
 
 
 def _coast_of(sea, bounds) -> shapely.Geometry:

@@ -133,8 +133,9 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
     proximity : rasterfield.config.FieldConfig, optional
         The proximity field (ramp f_min, f_max, size_min, size_max) for ``"threshold"``.
     size_at : callable, optional
-        ``size_at(x, y)``: the size gmsh meshes with, for the sliver report (default: the
-        build's nested levels in ``files``, else the base grid).
+        ``size_at(x, y)``: the size gmsh meshes with, caps around kept land included, for the
+        sliver report (default: the build's nested levels in ``files``, else the base grid,
+        capped by ``geometry.caps``).
     on_mesh : callable, optional
         ``on_mesh(mesh)``, called with the final mesh as soon as it is read back, before the
         sliver report and the write (the caller draws it meanwhile).
@@ -175,9 +176,10 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
         # on the GIL. Curves stay on one thread: on two, the 1D mesh of the tuned Arctic at
         # N = 20 took 2.7 s instead of 4.5 s, the same mesh, but a Structured background with
         # Ball refinements failed there with "Wrong mesh element size lc = 0" (test_mesh's
-        # cape and rock): gmsh's fields are not safe to evaluate from two threads.
-        cores = 1 if background == "exact" else os.cpu_count() or 1
-        threads = min(cores, len(geometry.surfaces))
+        # cape and rock): gmsh's fields set themselves up at their first evaluation, not
+        # safely from two threads; the 2D meshing comes after the 1D mesh has evaluated them.
+        threads = 1 if background == "exact" else min(os.cpu_count() or 1,
+                                                      len(geometry.surfaces))
         for name, value in (("Mesh.MeshSizeExtendFromBoundary", 0), ("Mesh.MeshSizeFromPoints", 0),
                             ("General.NumThreads", threads), ("Mesh.MaxNumThreads2D", threads),
                             ("Mesh.MeshSizeFromCurvature", 0),
@@ -213,8 +215,8 @@ def mesh_sea(geometry: SeaGeometry, size: np.ndarray, grid: Grid, path, backgrou
                             "optimised": optimised,
                             "sites": sliver_sites(
                                 mesh.xy, mesh.triangles, mesh.boundary, mesh.boundary_piece,
-                                None, geometry.caps.capped(size_at or _final_size(size, grid,
-                                                                                  files)),
+                                None, size_at or geometry.caps.capped(
+                                    _final_size(size, grid, files)),
                                 removed=geometry.removed, balls=refinement["first"])[:20]
                             if optimised["below"] else []}
         mesh.refinement = refinement
